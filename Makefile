@@ -1,0 +1,36 @@
+# eagle-vq: two commands set everything up.
+#   make test   - create .venv if needed, install, run the test suite
+#   make demo   - create .venv if needed, install, run the main job on the bundled dataset
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+DEMO_DIR ?= data/demo
+
+.PHONY: setup test demo bench lint clean-demo
+
+$(STAMP): pyproject.toml
+	@bash scripts/system_deps.sh
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -n 2 -q
+
+demo: $(STAMP)
+	@bash scripts/demo.sh $(DEMO_DIR)
+
+bench: $(STAMP)
+	$(BIN)/python bench/run_all.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+clean-demo:
+	rm -rf $(DEMO_DIR)

@@ -1,0 +1,3 @@
+"""eagle-vq: EAGLE visual query localization and an Ego4D VQ batch toolkit."""
+
+__version__ = "0.1.0"

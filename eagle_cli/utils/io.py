@@ -1,0 +1,82 @@
+"""Atomic file writes and JSON reads with clear errors.
+
+Every long job writes through these helpers: the data goes to a temporary file in the
+destination folder, is flushed and fsync'ed, then renamed over the target, so a crash
+never leaves a half-written result under the final name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eagle_cli.errors import InputError, Problem
+
+
+@contextmanager
+def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path next to `target`; rename it onto `target` if the block succeeds."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f"{suffix}.tmp", dir=target.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp_path, target)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> None:
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data)
+
+
+def atomic_write_text(target: str | os.PathLike[str], text: str) -> None:
+    atomic_write_bytes(target, text.encode("utf-8"))
+
+
+def atomic_write_json(target: str | os.PathLike[str], obj: Any, indent: int | None = None) -> None:
+    """Write JSON atomically. Floats keep full precision (repr round-trip)."""
+    atomic_write_text(target, json.dumps(obj, indent=indent, allow_nan=True) + "\n")
+
+
+def atomic_save_npz(target: str | os.PathLike[str], compressed: bool = True, **arrays: np.ndarray) -> None:
+    with atomic_path(target, suffix=".npz") as tmp, open(tmp, "wb") as fh:
+        (np.savez_compressed if compressed else np.savez)(fh, **arrays)
+
+
+def read_json(path: str | os.PathLike[str]) -> Any:
+    """Load a JSON file, turning a missing file or a syntax error into an InputError."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: file not found")
+    if path.is_dir():
+        raise InputError(f"{path}: expected a JSON file, found a directory")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{path}: not valid JSON",
+            [Problem(str(path), f"line {exc.lineno} column {exc.colno}", "valid JSON", exc.msg)],
+        ) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text ({exc.reason})") from None
+
+
+def refuse_overwrite(path: str | os.PathLike[str], overwrite: bool) -> None:
+    """Finished results are never overwritten silently."""
+    if Path(path).exists() and not overwrite:
+        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
