@@ -2,9 +2,52 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to the top-level app."""
-    return None
+    app.command("preprocess")(preprocess)
+
+
+def preprocess(
+    annotations: Annotated[Path, typer.Option("--annotations", help="VQ2D annotation file vq_<split>.json")],
+    clips: Annotated[Path, typer.Option("--clips", help="folder with <clip_uid>.mp4 (or .mkv, ...)")],
+    out: Annotated[Path, typer.Option("--out", help="cache folder; one <clip_uid>/ per clip")],
+    workers: Annotated[int, typer.Option(help="parallel clip processes (default: min(2, cpus))")] = 0,
+    size: Annotated[int | None, typer.Option(help="letterbox side S (default from config: 448)")] = None,
+    blur_window: Annotated[int | None, typer.Option(help="rolling blur window, frames (default 100)")] = None,
+    strict: Annotated[bool, typer.Option("--strict", help="stop at the first failed clip")] = False,
+    time_offset: Annotated[
+        float, typer.Option(help="seconds of source time before clip frame 0 (timestamp mapping only)")
+    ] = 0.0,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML/TOML EagleConfig")] = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="config override, e.g. preprocess.jpeg_quality=85")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+) -> int:
+    """Decode clips, letterbox to SxS, score blur, cut visual crops, into a resumable frame cache."""
+    from rich.console import Console
+
+    from eagle_cli.config import EagleConfig
+    from eagle_cli.preprocess.batch import preprocess_annotations, summary_table
+
+    cfg = EagleConfig.from_file(config) if config else EagleConfig()
+    overrides = list(set_ or [])
+    if size is not None:
+        overrides.append(f"preprocess.size={size}")
+    if blur_window is not None:
+        overrides.append(f"preprocess.blur_window={blur_window}")
+    if overrides:
+        cfg = cfg.with_overrides(overrides)
+    console = Console(stderr=True)
+    summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
+                                     time_offset, console, show_progress=not quiet)
+    Console().print(summary_table(summary))
+    if summary.interrupted:
+        return 130
+    return 1 if summary.failed or summary.stopped_early else 0

@@ -1,0 +1,237 @@
+"""`eagle preprocess` as a library call: all clips of an annotation file, in parallel, resumable.
+
+Each clip runs in a worker process (spawned, so no inherited threads or locks) and is written
+into `CACHE/.<clip_uid>.partial-<pid>/`, renamed to `CACHE/<clip_uid>/` when complete. A failure
+is recorded for that clip and the others go on; `strict` stops the whole run at the first one.
+Ctrl-C terminates the workers: only the clips in flight are lost (their partial folders are
+removed now or by the next run).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.table import Table
+from rich.text import Text
+
+from eagle_cli.config import PreprocessConfig
+from eagle_cli.errors import InputError
+from eagle_cli.preprocess.clip import ClipResult, process_clip, remove_stale_partials
+from eagle_cli.preprocess.jobs import ClipJob, clip_jobs_from_annotations, find_clip_video
+from eagle_cli.utils.io import atomic_write_json, read_json
+
+SUMMARY_FILE = "preprocess_summary.json"
+_progress_queue: Any = None
+
+
+def default_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+@dataclass
+class BatchSummary:
+    results: list[ClipResult]
+    interrupted: bool = False
+    stopped_early: bool = False  # --strict
+
+    @property
+    def failed(self) -> list[ClipResult]:
+        return [r for r in self.results if r.status in ("failed", "interrupted")]
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for r in self.results:
+            out[r.status] = out.get(r.status, 0) + 1
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"counts": self.counts(), "interrupted": self.interrupted, "stopped_early": self.stopped_early,
+                "clips": [asdict(r) for r in self.results]}
+
+
+class _RateColumn(ProgressColumn):
+    def render(self, task: Any) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text(f"{speed:6.1f} frames/s" if speed else "   ... frames/s")
+
+
+def _init_worker(q: Any) -> None:
+    global _progress_queue
+    _progress_queue = q
+
+
+def _worker(args: tuple) -> ClipResult:
+    job, video, cache_dir, cfg_dict, threads, offset = args
+    q = _progress_queue
+
+    def report(n: int) -> None:
+        if q is not None:
+            q.put(n)
+
+    return process_clip(job, video, cache_dir, PreprocessConfig(**cfg_dict), threads, offset, report)
+
+
+def preprocess_annotations(
+    annotations: str | Path,
+    clips_dir: str | Path,
+    out: str | Path,
+    cfg: PreprocessConfig,
+    workers: int | None = None,
+    strict: bool = False,
+    time_offset_s: float = 0.0,
+    console: Console | None = None,
+    show_progress: bool = True,
+) -> BatchSummary:
+    """Preprocess every clip of a VQ2D annotation file into the cache folder `out`."""
+    annotations, clips_dir, out = Path(annotations), Path(clips_dir), Path(out)
+    if not clips_dir.is_dir():
+        raise InputError(f"{clips_dir}: --clips must be a folder of <clip_uid>.mp4 videos")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: --out must be a folder")
+    jobs = clip_jobs_from_annotations(read_json(annotations), str(annotations))
+    out.mkdir(parents=True, exist_ok=True)
+    for job in jobs:
+        remove_stale_partials(out, job.clip_uid)
+    return run_jobs(jobs, clips_dir, out, cfg, workers, strict, time_offset_s, console, show_progress)
+
+
+def run_jobs(
+    jobs: list[ClipJob],
+    clips_dir: Path,
+    out: Path,
+    cfg: PreprocessConfig,
+    workers: int | None = None,
+    strict: bool = False,
+    time_offset_s: float = 0.0,
+    console: Console | None = None,
+    show_progress: bool = True,
+) -> BatchSummary:
+    console = console or Console(stderr=True)
+    workers = workers or default_workers()
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    cpus = os.cpu_count() or 1
+    threads = max(1, cpus // workers)
+    tasks = [(j, find_clip_video(clips_dir, j.clip_uid), out, cfg.model_dump(), threads, time_offset_s)
+             for j in jobs]
+    total_frames = sum(max(0, j.needed_last + 1) for j in jobs)
+    progress = Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
+        TimeElapsedColumn(), console=console, disable=not show_progress, transient=False,
+    )
+    summary = BatchSummary([])
+    by_uid: dict[str, ClipResult] = {}
+    with progress:
+        t_clips = progress.add_task("clips", total=len(tasks))
+        t_frames = progress.add_task("frames", total=total_frames)
+
+        def done(res: ClipResult, job: ClipJob) -> bool:
+            by_uid[res.clip_uid] = res
+            progress.advance(t_clips)
+            # done clips reported their frames while running; the rest of their share is skipped work
+            reported = res.frames if res.status == "done" else 0
+            progress.advance(t_frames, max(0, job.needed_last + 1 - reported))
+            if res.status == "failed":
+                msg = f"[red]failed[/red] {escape(res.clip_uid)}: {escape(res.message)}"
+                console.print(msg, soft_wrap=True)
+                return strict
+            return False
+
+        if workers == 1:
+            _run_serial(tasks, done, lambda n: progress.advance(t_frames, n), summary)
+        else:
+            _run_pool(tasks, workers, done, lambda n: progress.advance(t_frames, n), summary, out)
+    for j in jobs:
+        summary.results.append(by_uid.get(j.clip_uid) or ClipResult(
+            j.clip_uid, "interrupted" if summary.interrupted else "not run",
+            message="interrupted" if summary.interrupted else "not run (--strict stopped the batch)"))
+    atomic_write_json(out / SUMMARY_FILE, {"finished_unix": time.time(), **summary.to_dict()}, indent=1)
+    return summary
+
+
+def _run_serial(
+    tasks: list[tuple], done: Callable, advance: Callable[[int], None], summary: BatchSummary
+) -> None:
+    try:
+        for t in tasks:
+            job, video, cache_dir, cfg_dict, threads, offset = t
+            res = process_clip(job, video, cache_dir, PreprocessConfig(**cfg_dict), threads, offset, advance)
+            if done(res, job):
+                summary.stopped_early = True
+                return
+    except KeyboardInterrupt:
+        summary.interrupted = True
+
+
+def _run_pool(tasks: list[tuple], workers: int, done: Callable, advance: Callable[[int], None],
+              summary: BatchSummary, out: Path) -> None:
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    pool = ctx.Pool(min(workers, max(1, len(tasks))), initializer=_init_worker, initargs=(q,))
+    pending = [(t[0], pool.apply_async(_worker, (t,))) for t in tasks]
+    try:
+        while pending:
+            try:
+                while True:
+                    advance(q.get(timeout=0.05))
+            except queue.Empty:
+                pass
+            still = []
+            for job, ar in pending:
+                if ar.ready():
+                    if done(ar.get(), job):
+                        summary.stopped_early = True
+                        pool.terminate()
+                        pool.join()
+                        _cleanup(out, [j for j, _ in pending])
+                        return
+                else:
+                    still.append((job, ar))
+            pending = still
+        pool.close()
+        pool.join()
+    except KeyboardInterrupt:
+        summary.interrupted = True
+        pool.terminate()
+        pool.join()
+        _cleanup(out, [j for j, _ in pending])
+
+
+def _cleanup(out: Path, jobs: list[ClipJob]) -> None:
+    for j in jobs:
+        remove_stale_partials(out, j.clip_uid)
+
+
+def summary_table(summary: BatchSummary, max_rows: int = 50) -> Table:
+    """Per-clip table (all clips if few, else only the failed ones) with totals in the caption."""
+    rows = summary.results if len(summary.results) <= max_rows else summary.failed[:max_rows]
+    table = Table(title="eagle preprocess")
+    for col in ("clip_uid", "status", "frames", "mapping", "MB", "s", "message"):
+        table.add_column(col, overflow="fold")
+    for r in rows:
+        style = {"failed": "red", "interrupted": "yellow", "not run": "yellow"}.get(r.status, "")
+        table.add_row(escape(r.clip_uid), r.status, str(r.frames), r.mapping, f"{r.bytes / 1e6:.2f}",
+                      f"{r.seconds:.1f}", escape(r.message[:300]), style=style)
+    c = summary.counts()
+    frames = sum(r.frames for r in summary.results if r.status == "done")
+    cpu = sum(r.cpu_seconds for r in summary.results if r.status == "done")
+    rate = f", {frames / cpu:.1f} frames per CPU-second" if cpu else ""
+    table.caption = ", ".join(f"{k}: {v}" for k, v in sorted(c.items())) + f"; {frames} frames written{rate}"
+    return table

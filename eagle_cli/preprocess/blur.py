@@ -1,0 +1,53 @@
+"""Blur score (variance of the Laplacian) and the rolling-window blur rule.
+
+Score: population variance of the 4-neighbour Laplacian (kernel [[0,1,0],[1,-4,1],[0,1,0]],
+cv2 `ksize=1`, border reflect-101, unnormalised) of the grey frame. The pipeline scores the
+*letterboxed content* (the resized new_w x new_h image before zero padding, BT.601 grey), i.e.
+the pixels the model sees; padding is excluded because its edge would add a constant spike.
+
+Rule: frame i is flagged when score_i < ratio * median(scores in the centred window of `window`
+frames [i - window//2, i - window//2 + window), clipped to the clip) or score_i < abs_threshold.
+Flags are informational: frames are never dropped from the timeline.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def laplacian_variance(grey: np.ndarray) -> float:
+    """(H, W) uint8 grey image -> variance of its 4-neighbour Laplacian (float64).
+
+    For uint8 input the ksize=1 Laplacian is an integer in [-1020, 1020], so the int16 output
+    is exact; mean and variance are accumulated in float64 by cv2.meanStdDev (same value as
+    cv2.Laplacian(grey, cv2.CV_64F, ksize=1).var(), about 3x faster).
+    """
+    if grey.dtype != np.uint8 or grey.ndim != 2:
+        raise ValueError(f"expected (H, W) uint8 grey image, got {grey.shape} {grey.dtype}")
+    lap = cv2.Laplacian(grey, cv2.CV_16S, ksize=1)
+    _, std = cv2.meanStdDev(lap)
+    return float(std[0, 0]) ** 2
+
+
+def rolling_median_centred(scores: np.ndarray, window: int) -> np.ndarray:
+    """(n,) -> (n,) median over the centred window [i - window//2, i - window//2 + window) ∩ [0, n)."""
+    s = np.asarray(scores, dtype=np.float64)
+    n = s.size
+    if window < 1:
+        raise ValueError(f"blur window must be >= 1, got {window}")
+    out = np.empty(n, dtype=np.float64)
+    half = window // 2
+    for i in range(n):
+        lo = i - half
+        out[i] = np.median(s[max(0, lo) : min(n, lo + window)])
+    return out
+
+
+def blur_flags(scores: np.ndarray, window: int, ratio: float, abs_threshold: float = 0.0) -> np.ndarray:
+    """(n,) Laplacian variances -> (n,) bool, True = blurred (see module docstring for the rule)."""
+    s = np.asarray(scores, dtype=np.float64)
+    flags = s < ratio * rolling_median_centred(s, window)
+    if abs_threshold > 0:
+        flags |= s < abs_threshold
+    return flags

@@ -1,0 +1,280 @@
+"""The per-clip frame cache: reader (`ClipCache`) and streaming writer (`ClipCacheWriter`).
+
+Layout of one finished clip, `CACHE/<clip_uid>/`:
+
+    meta.json          self-description (see `ClipCacheWriter.finish`), `format_version`
+    frames.bin         the letterboxed S x S frames as baseline JPEGs, concatenated in frame order
+    frames.idx.npy     (num_frames + 1,) int64 byte offsets: frame i = frames.bin[idx[i]:idx[i+1]]
+    crops/<ai>_<qset_id>.png   visual crops at original resolution (lossless)
+
+A clip is written into `CACHE/.<clip_uid>.partial-<pid>/` and renamed onto `CACHE/<clip_uid>/` only
+once complete, so a folder under the final name is always a finished clip.
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import cv2
+import numpy as np
+
+from eagle_cli.errors import InputError
+from eagle_cli.geometry.letterbox import Letterbox
+from eagle_cli.utils.io import atomic_write_json
+
+FORMAT_NAME = "eagle-frame-cache"
+FORMAT_VERSION = 1
+META = "meta.json"
+FRAMES = "frames.bin"
+INDEX = "frames.idx.npy"
+CROPS = "crops"
+
+
+def crop_key(annotation_index: int, qset_id: str | int) -> str:
+    """Key of a visual crop in meta.json and its file name: '<annotation_index>_<qset_id>'."""
+    return f"{int(annotation_index)}_{qset_id}"
+
+
+def partial_dir(cache_dir: Path, clip_uid: str, pid: int | None = None) -> Path:
+    return Path(cache_dir) / f".{clip_uid}.partial-{os.getpid() if pid is None else pid}"
+
+
+def partial_dirs(cache_dir: Path, clip_uid: str) -> list[Path]:
+    """Leftover temp folders of `clip_uid` (from crashed or interrupted runs)."""
+    return sorted(Path(cache_dir).glob(f".{clip_uid}.partial-*"))
+
+
+class ClipCache:
+    """Read-only view of one finished clip. Frames are decoded on demand from a memory map.
+
+    Attributes (see docs/CONTRACTS.md "Frame cache"):
+        num_frames: frames 0..num_frames-1 on the clip timeline (5 fps clip frames).
+        fps: frame rate of the stored timeline (the annotation's clip_fps, 5.0).
+        original_size: (W, H) of the annotation pixel space (boxes use it).
+        letterbox: transform between original pixels and the S x S frames.
+        blur_scores: (num_frames,) float64 Laplacian variance; blur_flags: (num_frames,) bool.
+        meta: the whole meta.json.
+    """
+
+    def __init__(self, root: Path, meta: dict[str, Any], offsets: np.ndarray) -> None:
+        self.root = root
+        self.meta = meta
+        self.clip_uid: str = meta["clip_uid"]
+        self.num_frames: int = int(meta["num_frames"])
+        self.fps: float = float(meta["fps"])
+        w, h = meta["original_size"]
+        self.original_size: tuple[int, int] = (int(w), int(h))
+        self.letterbox: Letterbox = Letterbox.from_dict(meta["letterbox"])
+        self.blur_scores: np.ndarray = np.asarray(meta["blur"]["scores"], dtype=np.float64)
+        self.blur_flags: np.ndarray = np.asarray(meta["blur"]["flags"], dtype=bool)
+        self._offsets = offsets
+        self._fh: BinaryIO | None = None
+        self._mm: mmap.mmap | None = None
+
+    # ---------------------------------------------------------------- opening
+    @classmethod
+    def open(cls, cache_dir: str | os.PathLike[str], clip_uid: str) -> ClipCache:
+        """Open `cache_dir/clip_uid`; InputError if it is missing, partial or inconsistent."""
+        cache_dir = Path(cache_dir)
+        root = cache_dir / clip_uid
+        if not root.is_dir():
+            hint = ""
+            if partial_dirs(cache_dir, clip_uid):
+                hint = " (only an unfinished partial folder exists: rerun `eagle preprocess`)"
+            elif not cache_dir.is_dir():
+                hint = f" (cache folder {cache_dir} does not exist)"
+            raise InputError(f"{root}: clip {clip_uid!r} is not in the frame cache{hint}")
+        meta_path = root / META
+        if not meta_path.is_file():
+            raise InputError(f"{root}: no {META}; not a finished frame-cache clip (rerun `eagle preprocess`)")
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InputError(f"{meta_path}: corrupt meta.json ({exc})") from None
+        if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
+            raise InputError(
+                f"{meta_path}: expected {FORMAT_NAME} format_version {FORMAT_VERSION}, found "
+                f"{meta.get('format')!r} version {meta.get('format_version')!r}; rerun `eagle preprocess`"
+            )
+        n = int(meta["num_frames"])
+        try:
+            offsets = np.load(root / INDEX)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{root / INDEX}: cannot read frame index ({exc})") from None
+        size = (root / FRAMES).stat().st_size if (root / FRAMES).is_file() else -1
+        ok = offsets.shape == (n + 1,) and offsets[0] == 0 and offsets[-1] == size
+        if not ok or np.any(np.diff(offsets) <= 0):
+            raise InputError(
+                f"{root}: frame store inconsistent (expected {n} frames and {FRAMES} of "
+                f"{int(offsets[-1]) if offsets.size else '?'} bytes, found index shape {offsets.shape} and "
+                f"{size} bytes); delete the folder and rerun `eagle preprocess`"
+            )
+        return cls(root, meta, offsets.astype(np.int64))
+
+    def close(self) -> None:
+        if self._mm is not None:
+            self._mm.close()
+            self._mm = None
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> ClipCache:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def __getstate__(self) -> dict[str, Any]:  # picklable for worker processes: reopen the map lazily
+        state = self.__dict__.copy()
+        state["_fh"] = state["_mm"] = None
+        return state
+
+    # ---------------------------------------------------------------- frames
+    def _buffer(self) -> mmap.mmap:
+        if self._mm is None:
+            self._fh = open(self.root / FRAMES, "rb")  # noqa: SIM115 - lives as long as the map
+            self._mm = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ)
+        return self._mm
+
+    def frame_bytes(self, i: int) -> bytes:
+        """The stored JPEG of frame i."""
+        i = self._check_index(i)
+        return self._buffer()[int(self._offsets[i]) : int(self._offsets[i + 1])]
+
+    def frame(self, i: int) -> np.ndarray:
+        """(S, S, 3) uint8 RGB letterboxed frame i."""
+        data = np.frombuffer(self.frame_bytes(i), dtype=np.uint8)
+        bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise InputError(f"{self.root / FRAMES}: frame {i} is not a decodable JPEG (cache corrupt)")
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+    def frames(self, idx: Sequence[int]) -> np.ndarray:
+        """(n, S, S, 3) uint8 RGB letterboxed frames, in the order given."""
+        s = self.letterbox.size
+        out = np.empty((len(idx), s, s, 3), dtype=np.uint8)
+        for k, i in enumerate(idx):
+            out[k] = self.frame(int(i))
+        return out
+
+    def _check_index(self, i: int) -> int:
+        i = int(i)
+        if not 0 <= i < self.num_frames:
+            raise IndexError(f"clip {self.clip_uid}: frame {i} out of range 0..{self.num_frames - 1}")
+        return i
+
+    # ---------------------------------------------------------------- crops
+    def visual_crop_keys(self) -> list[str]:
+        return sorted(self.meta.get("visual_crops", {}))
+
+    def visual_crop_info(self, annotation_index: int, qset_id: str | int) -> dict[str, Any]:
+        """The meta.json record of a crop: frame_number, box_xyxy, crop_origin_xy, file, ..."""
+        key = crop_key(annotation_index, qset_id)
+        crops = self.meta.get("visual_crops", {})
+        if key not in crops:
+            raise InputError(
+                f"{self.root / META}: no visual crop for annotation {annotation_index} query set {qset_id!r} "
+                f"(have {', '.join(sorted(crops)) or 'none'})"
+            )
+        return dict(crops[key])
+
+    def visual_crop(self, annotation_index: int, qset_id: str | int) -> tuple[np.ndarray, np.ndarray]:
+        """(crop (h, w, 3) uint8 RGB at original resolution, box xyxy (4,) float64 in original pixels).
+
+        The crop covers the integer pixels [floor(x1), ceil(x2)) x [floor(y1), ceil(y2)) of the
+        visual-crop frame, clipped to the frame; its top-left corner in original pixels is
+        `visual_crop_info(...)["crop_origin_xy"]`.
+        """
+        info = self.visual_crop_info(annotation_index, qset_id)
+        path = self.root / info["file"]
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise InputError(f"{path}: visual crop image missing or unreadable (cache corrupt)")
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), np.asarray(info["box_xyxy"], dtype=np.float64)
+
+
+class ClipCacheWriter:
+    """Streams one clip into a partial folder; `finish` writes meta.json and renames it into place.
+
+    Memory use is constant in clip length: each frame is JPEG-encoded and appended to frames.bin
+    at once; only offsets and blur scores are kept.
+    """
+
+    def __init__(self, cache_dir: str | os.PathLike[str], clip_uid: str, jpeg_quality: int) -> None:
+        self.cache_dir = Path(cache_dir)
+        self.clip_uid = clip_uid
+        self.jpeg_quality = int(jpeg_quality)
+        self.tmp = partial_dir(self.cache_dir, clip_uid)
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
+        (self.tmp / CROPS).mkdir(parents=True)
+        self._fh: BinaryIO | None = open(self.tmp / FRAMES, "wb")  # noqa: SIM115 - closed in finish/abort
+        self._offsets: list[int] = [0]
+        self._params = [int(cv2.IMWRITE_JPEG_QUALITY), self.jpeg_quality]
+
+    @property
+    def num_frames(self) -> int:
+        return len(self._offsets) - 1
+
+    def add_frame_bgr(self, frame_bgr: np.ndarray) -> int:
+        """Append one (S, S, 3) uint8 BGR letterboxed frame; returns its encoded size in bytes."""
+        ok, buf = cv2.imencode(".jpg", frame_bgr, self._params)
+        if not ok:  # pragma: no cover - cv2 fails only on invalid arrays
+            raise RuntimeError("JPEG encoding failed")
+        assert self._fh is not None
+        self._fh.write(buf.data)
+        self._offsets.append(self._offsets[-1] + len(buf))
+        return len(buf)
+
+    def add_crop_rgb(self, key: str, crop_rgb: np.ndarray) -> str:
+        """Write a visual crop (lossless PNG); returns its path relative to the clip folder."""
+        rel = f"{CROPS}/{key}.png"
+        if not cv2.imwrite(str(self.tmp / rel), cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2BGR)):
+            raise RuntimeError(f"cannot write {self.tmp / rel}")
+        return rel
+
+    def finish(self, meta: dict[str, Any]) -> Path:
+        """Write index + meta.json, fsync, and atomically move the folder to CACHE/<clip_uid>/."""
+        assert self._fh is not None
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        self._fh = None
+        np.save(self.tmp / INDEX, np.asarray(self._offsets, dtype=np.int64))
+        meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **meta}
+        meta["clip_uid"] = self.clip_uid
+        meta["num_frames"] = self.num_frames
+        meta["frames"] = {
+            "store": "jpeg-concat",
+            "file": FRAMES,
+            "index": INDEX,
+            "jpeg_quality": self.jpeg_quality,
+            "bytes": self._offsets[-1],
+        }
+        atomic_write_json(self.tmp / META, meta, indent=1)
+        final = self.cache_dir / self.clip_uid
+        if final.exists():  # redo of a changed clip: swap, then drop the old one
+            old = self.cache_dir / f".{self.clip_uid}.old-{os.getpid()}"
+            os.replace(final, old)
+            os.replace(self.tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(self.tmp, final)
+        return final
+
+    def abort(self) -> None:
+        """Drop the partial folder (after an error in this clip)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        shutil.rmtree(self.tmp, ignore_errors=True)
