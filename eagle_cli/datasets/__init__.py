@@ -1,0 +1,5 @@
+"""Datasets built from real imagery (the shipped DAVIS-2016 and VOT frames), in the Ego4D VQ2D layout."""
+
+from eagle_cli.datasets.real_splice import build_spliced_dataset
+
+__all__ = ["build_spliced_dataset"]
