@@ -35,14 +35,34 @@ class PreprocessConfig(_Section):
 
 class BackboneConfig(_Section):
     name: Literal["fhog", "dinov2_vits14", "dinov2_vitb14"] = "fhog"
-    weights: str | None = Field(None, description="local checkpoint in the official DINOv2 format")
-    device: str = "cpu"
+    weights: str | None = Field(
+        None, description="local checkpoint in the official DINOv2 format (dinov2_vit{s,b}14_pretrain.pth)"
+    )
+    device: str = Field("cpu", description="torch device: cpu or cuda (runtime only, not in the config hash)")
+    image_size: int = Field(448, description="input side the ViT sees (448 -> 32x32 tokens at stride 14)")
+    fhog_cell: int = Field(8, description="FHOG cell size in pixels (8 -> 56x56 cells at 448)")
+    fhog_bins: int = Field(9, description="contrast-insensitive orientations (18 sensitive = 2x)")
+    fhog_truncation: float = Field(0.2, description="clip of the normalised histogram (Felzenszwalb: 0.2)")
+    fhog_color: bool = Field(True, description="append per-cell Lab means and 8 soft colour-name channels")
+    fhog_color_weight: float = Field(1.0, description="scale of the colour channels relative to HOG")
+    batch_size: int = Field(16, description="frames per backbone call")
 
 
 class MaskConfig(_Section):
     sam_weights: str | None = Field(None, description="SAM checkpoint; without it, GrabCut is used")
     sam_model_type: str = "vit_b"
     prompt_box_ratio: float = Field(2.0 / 3.0, description="prompt box side / crop side (paper appendix)")
+    grabcut_iters: int = Field(5, description="OpenCV GrabCut iterations")
+    grabcut_margin: float = Field(
+        0.5, description="GrabCut works in the crop box grown by this fraction per side (sure background)"
+    )
+    grabcut_max_side: int = Field(320, description="GrabCut runs on the ROI downscaled to this longest side")
+    ring_label: Literal["probable_bg", "probable_fg"] = Field(
+        "probable_bg", description="GrabCut label of the crop box outside the 2/3 prompt box"
+    )
+    center_radius_ratio: float = Field(0.08, description="sure-foreground disc radius / crop box side")
+    min_area_ratio: float = Field(0.05, description="fallback if the mask covers < this of the prompt box")
+    max_area_ratio: float = Field(0.98, description="fallback if the mask covers > this of the crop box")
 
 
 class AMMConfig(_Section):
@@ -61,6 +81,10 @@ class AMMConfig(_Section):
     max_pad_fraction: float = 0.5
     augment_query: bool = True
     n_augment: int = Field(4, description="augmented copies of the query (flip, translate, blur)")
+    flip: Literal["vertical", "horizontal"] = Field("vertical", description="query flip (paper: vertical)")
+    translate_frac: float = Field(0.15, description="max random shift of a query copy / box side")
+    blur_sigma: float = Field(1.5, description="Gaussian blur (pixels) of the blurred query copy")
+    max_crop_cells: int = Field(32, description="larger sample crops are area-resampled to this side")
 
 
 class GLMConfig(_Section):
@@ -75,11 +99,39 @@ class GLMConfig(_Section):
     label_sigma_factor: float = Field(0.25, description="Gaussian sigma / target size, in feature cells")
     high_response: float = Field(0.5, description="a frame 'responds' if its peak score >= this")
     history_fail_ratio: float = Field(0.6, description="re-learn from the static snapshot above this")
+    target_cells: float = Field(
+        4.0, description="GLM works on features resampled so the query target spans this many cells"
+    )
+    scales: tuple[float, ...] = Field(
+        (0.75, 1.0, 1.33), description="scale pyramid of the frame features for the GLM response"
+    )
+    max_factor: float = Field(
+        2.0, description="largest feature resampling factor (caps the cost for small targets)"
+    )
+    sample_cells: int = Field(
+        20, description="side (canonical cells) of a GLM snapshot window around the target (5 target sides)"
+    )
+    centre_weight: float = Field(
+        3.0, description="sw_G inside the target box scaled by snapshot_scale (1 elsewhere)"
+    )
+    response_floor: float = Field(
+        0.4, description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1)"
+    )
 
 
 class FusionConfig(_Section):
-    glm_weight: float = Field(0.5, description="weight-free fusion: weight of the normalised GLM map")
+    mode: Literal["product", "sum"] = Field(
+        "product", description="weight-free fusion: p = a * kappa(j) ('product') or (1-w) a + w kappa(j)"
+    )
+    glm_weight: float = Field(0.5, description="w of the 'sum' weight-free fusion")
     mask_threshold: float = 0.5
+    relative_threshold: float = Field(
+        0.5, description="weak frames: mask = p > relative * max p (0 = fixed threshold only)"
+    )
+    min_peak: float = Field(0.1, description="below this max p a frame has no mask and no box")
+    checkpoint: str | None = Field(
+        None, description="trained P/W/kappa/decoder state dict (torch .pt); None = weight-free defaults"
+    )
 
 
 class ScheduleConfig(_Section):
@@ -87,19 +139,159 @@ class ScheduleConfig(_Section):
     sparse_every: int = Field(25, description="then update every N frames")
     revert_conf: float = Field(0.4, description="halt updates and revert below this global s_conf")
     scan: Literal["backward", "forward"] = "backward"
+    revert_window: int = Field(10, description="global s_conf = mean s_conf of the last N processed frames")
+    batch_frames: int = Field(8, description="frames per backbone batch")
+    num_threads: int = Field(
+        1, description="torch CPU threads (1: the small filter convs run far faster single-threaded)"
+    )
 
 
 class PostprocessConfig(_Section):
-    median_window: int = 5
+    median_window: int = Field(5, description="median filter length (odd; 1 = off)")
+    median_edge: Literal["nearest", "reflect", "zeros"] = Field(
+        "nearest", description="median-filter padding; 'zeros' = scipy.signal.medfilt (VQLoC)"
+    )
     peak_ratio: float = Field(0.8, description="keep peaks above ratio * max")
     window_ratio: float = Field(0.7, description="grow the window while score >= ratio * peak")
+    missing_box: Literal["nearest", "shrink"] = Field(
+        "nearest",
+        description="window frames without a box: copy the nearest valid box ('nearest') or shrink the "
+        "window to the run of valid boxes around the peak ('shrink')",
+    )
+
+
+class TemplateConfig(_Section):
+    scales: tuple[float, ...] = Field(
+        (0.5, 0.71, 1.0, 1.41, 2.0), description="template scales relative to the crop box size"
+    )
+    work_size: int = Field(224, description="frames are matched at this side (448 frames are downscaled)")
+    min_side: int = Field(6, description="skip scales whose template side drops below this (pixels)")
+    color: bool = Field(True, description="match RGB (True) or grey (False)")
+    score_floor: float = Field(
+        0.0, description="score = clip((ncc - floor) / (1 - floor), 0, 1); 0 measured best on synth"
+    )
+
+
+class RunnerConfig(_Section):
+    """Runtime options of `eagle predict vq2d`; they do not change results (not in the config hash)."""
+
+    workers: int = Field(1, description="processes over queries (each sets torch threads to 1)")
+    torch_threads: int = Field(0, description="torch threads in a single-process run (0 = torch default)")
 
 
 class VQ3DConfig(_Section):
     lam: float = Field(0.6, description="lambda of P_lambda")
     zeta: float = Field(1.0, description="g_conf = exp(-zeta * tau)")
-    min_views: int = 3
-    weighting: Literal["fw", "last", "p_av", "p_lambda", "p_max", "s_conf", "egoloc"] = "fw"
+    min_views: int = Field(3, description="aggregate at least this many views when available")
+    weighting: Literal["fw", "last", "p_av", "p_lambda", "p_max", "s_conf", "egoloc", "uniform"] = Field(
+        "fw", description="view weights: fw = s_conf * g_conf (paper); others are ablations"
+    )
+    s_conf_coeffs: tuple[float, float, float] = Field(
+        (1 / 3, 1 / 3, 1 / 3), description="(phi, psi, mu): s_conf = phi P_av + psi P_lambda + mu P_max"
+    )
+    min_s_conf: float = Field(
+        0.6, description="views below this s_conf are left out of the aggregation (paper: 0.6), unless that "
+        "leaves fewer than min_views; 0 = keep all"
+    )
+    depth_mode: Literal["point", "patch", "box", "cluster"] = Field(
+        "box", description="depth of a view: at the lift pixel (paper), median in a central patch of the "
+        "box, median in the whole box (EgoLoc / Ego4D baseline), or median of the densest depth window in "
+        "the box (window = the object's angular size x depth; robust to background and occluders)"
+    )
+    patch_fraction: float = Field(0.3, description="central patch side / box side for depth_mode=patch")
+    center_offset: float = Field(
+        0.25, description="push the lifted visible-surface point back along the ray by this fraction of the "
+        "object's metric size seen in the box (mean of box width and height at the lifted depth); 0 = off"
+    )
+    outlier_radius: float = Field(
+        0.0, description="drop views farther than this (m) from the weighted median of the views before "
+        "averaging (wrong-object frames at the start of a response track); 0 = off (paper)"
+    )
+    ray_weight: float = Field(
+        1.0, description="trust of a view along its viewing ray relative to across it (mu in (0, 1]); "
+        "1 = the paper's isotropic weighted mean; < 1 = anisotropic mean that lets views from other "
+        "directions fix the depth (X = (sum w M)^-1 sum w M X_i, M = I - (1 - mu) r r^T)"
+    )
+    align: Literal["auto", "none", "umeyama", "ransac", "pycolmap", "poses"] = Field(
+        "auto", description="Sim(3) to benchmark coordinates from frames with known poses: camera centres "
+        "(umeyama least squares, ransac, pycolmap LO-RANSAC) or whole poses (poses: rotations + centres, "
+        "robust); auto = none for given, poses otherwise"
+    )
+    align_angle_threshold_deg: float = Field(5.0, description="rotation inlier threshold of align=poses")
+    align_threshold: float = Field(0.15, description="RANSAC inlier residual (benchmark units, metres)")
+    align_iterations: int = Field(1000, description="RANSAC iterations")
+    align_min_pairs: int = Field(5, description="fewest camera-centre pairs accepted for an alignment")
+    colmap_max_frames: int = Field(40, description="frames per clip given to SfM")
+    colmap_track_frames: int = Field(12, description="response-track frames per query kept for SfM")
+    colmap_context_frames: int = Field(4, description="extra frames before the first track frame")
+    colmap_max_runtime_s: float = Field(180.0, description="time bound of incremental mapping per clip")
+    colmap_max_features: int = Field(4096, description="SIFT features per image")
+    colmap_matching: Literal["exhaustive", "sequential"] = Field(
+        "exhaustive", description="pairs to match: all (finds revisits; fine for <= ~60 frames) or the next N"
+    )
+    colmap_overlap: int = Field(10, description="sequential matching: pair each frame with the next N")
+    colmap_init_min_inliers: int = Field(30, description="inliers of the initial image pair")
+    colmap_init_min_tri_angle: float = Field(2.0, description="triangulation angle of the initial pair (deg)")
+    colmap_abs_pose_min_inliers: int = Field(12, description="2D-3D inliers to register a frame")
+    colmap_min_matches: int = Field(15, description="verified matches for an image pair to be used")
+    colmap_retriangulate: bool = Field(
+        True, description="re-triangulate the SfM tracks with the known poses (where frames have them) for "
+        "metric sparse depth; the SfM poses are still what the lifting uses"
+    )
+    colmap_two_view_tracks: bool = Field(True, description="keep 3D points seen in only two frames")
+    colmap_threads: int = Field(1, description="threads for SfM; 1 makes pycolmap's result reproducible")
+    colmap_image_side: int = Field(0, description="longer side of the SfM images (0 = original size)")
+    colmap_min_support: int = Field(3, description="fewest reconstructed 3D points for a sparse depth")
+    colmap_known_intrinsics: bool = Field(
+        True, description="use the geometry sidecar K (fixed) when present, else let COLMAP refine a guess"
+    )
+    vggt_image_size: int = Field(518, description="VGGT input width (multiple of 14)")
+    vggt_max_frames: int = Field(48, description="frames per clip given to VGGT in one pass")
+    ply_stride: int = Field(8, description="pixel stride when back-projecting depth maps for .ply/plots")
+
+
+class SynthDifficulty(_Section):
+    """One difficulty preset of `eagle synth`."""
+
+    object_scale: float = Field(1.0, description="multiplies every object's size")
+    distractors_per_target: int = Field(2, description="look-alikes (same shape) per target")
+    distractor_similarity: float = Field(0.5, description="probability a look-alike keeps colours / pattern")
+    occluders_per_target: int = Field(1, description="tall clutter placed next to each target")
+    clutter_objects: int = 5
+    blur_scale: float = Field(1.0, description="motion-blur length multiplier")
+    jitter_scale: float = Field(1.0, description="head-jitter amplitude multiplier")
+    fast_turn_prob: float = Field(0.3, description="fraction of gaze changes made as fast turns")
+    exposure_sigma: float = 0.05
+    noise_sigma: float = 2.5
+
+
+class SynthConfig(_Section):
+    hfov_deg: float = Field(80.0, description="horizontal field of view of the synthetic camera")
+    fps: float = Field(5.0, description="clip frame rate (the VQ2D clip rate)")
+    min_visible_fraction: float = Field(
+        0.3, description="a frame counts as 'object present' if visible / unoccluded area >= this"
+    )
+    min_visible_px: int = Field(60, description="and at least this many visible pixels at 960x540 (scaled)")
+    min_track: int = Field(3, description="shortest response track (frames)")
+    max_gap: int = Field(40, description="most frames between the end of the response track and query_frame")
+    crop_min_fraction: float = Field(0.6, description="visual crops show at least this part of the object")
+    annotator_pos_sigma: float = Field(0.015, description="3D annotator noise on the box centre (m)")
+    annotator_dim_sigma: float = Field(0.03, description="relative 3D annotator noise on box dimensions")
+    annotator_yaw_sigma_deg: float = 2.0
+    crf: int = Field(23, description="libx264 constant rate factor")
+    preset: str = "veryfast"
+    depth_zip_level: int = Field(1, description="zlib level of the depth array in the geometry sidecar")
+    easy: SynthDifficulty = SynthDifficulty(
+        object_scale=1.35, distractors_per_target=1, distractor_similarity=0.2, occluders_per_target=0,
+        clutter_objects=3, blur_scale=0.5, jitter_scale=0.6, fast_turn_prob=0.15, exposure_sigma=0.03,
+        noise_sigma=1.5,
+    )
+    medium: SynthDifficulty = SynthDifficulty()
+    hard: SynthDifficulty = SynthDifficulty(
+        object_scale=0.75, distractors_per_target=3, distractor_similarity=0.85, occluders_per_target=2,
+        clutter_objects=8, blur_scale=1.6, jitter_scale=1.5, fast_turn_prob=0.45, exposure_sigma=0.08,
+        noise_sigma=4.0,
+    )
 
 
 class EagleConfig(_Section):
@@ -112,7 +304,10 @@ class EagleConfig(_Section):
     fusion: FusionConfig = FusionConfig()
     schedule: ScheduleConfig = ScheduleConfig()
     postprocess: PostprocessConfig = PostprocessConfig()
+    template: TemplateConfig = TemplateConfig()
+    runner: RunnerConfig = RunnerConfig()
     vq3d: VQ3DConfig = VQ3DConfig()
+    synth: SynthConfig = SynthConfig()
     seed: int = 0
 
     @classmethod
