@@ -84,6 +84,9 @@ class AMMConfig(_Section):
     flip: Literal["vertical", "horizontal"] = Field("vertical", description="query flip (paper: vertical)")
     translate_frac: float = Field(0.15, description="max random shift of a query copy / box side")
     blur_sigma: float = Field(1.5, description="Gaussian blur (pixels) of the blurred query copy")
+    min_mask_fraction: float = Field(
+        0.2, description="an initial mask covering less of the crop box is replaced by the box"
+    )
     max_crop_cells: int = Field(32, description="larger sample crops are area-resampled to this side")
 
 
@@ -129,6 +132,10 @@ class FusionConfig(_Section):
         0.5, description="weak frames: mask = p > relative * max p (0 = fixed threshold only)"
     )
     min_peak: float = Field(0.1, description="below this max p a frame has no mask and no box")
+    small_box_cells: float = Field(
+        0.0,
+        description="target side (cells) below which the box = query box / GLM scale (0 = off)",
+    )
     checkpoint: str | None = Field(
         None, description="trained P/W/kappa/decoder state dict (torch .pt); None = weight-free defaults"
     )
@@ -204,8 +211,8 @@ class VQ3DConfig(_Section):
         "object's metric size seen in the box (mean of box width and height at the lifted depth); 0 = off"
     )
     outlier_radius: float = Field(
-        0.0, description="drop views farther than this (m) from the weighted median of the views before "
-        "averaging (wrong-object frames at the start of a response track); 0 = off (paper)"
+        0.3, description="drop views farther than this (m) from the weighted median of the views before "
+        "averaging (wrong-object frames in a response track); 0 = off (the paper's plain weighted mean)"
     )
     ray_weight: float = Field(
         1.0, description="trust of a view along its viewing ray relative to across it (mu in (0, 1]); "
@@ -221,7 +228,7 @@ class VQ3DConfig(_Section):
     align_threshold: float = Field(0.15, description="RANSAC inlier residual (benchmark units, metres)")
     align_iterations: int = Field(1000, description="RANSAC iterations")
     align_min_pairs: int = Field(5, description="fewest camera-centre pairs accepted for an alignment")
-    colmap_max_frames: int = Field(40, description="frames per clip given to SfM")
+    colmap_max_frames: int = Field(70, description="frames per clip given to SfM")
     colmap_track_frames: int = Field(12, description="response-track frames per query kept for SfM")
     colmap_context_frames: int = Field(4, description="extra frames before the first track frame")
     colmap_max_runtime_s: float = Field(180.0, description="time bound of incremental mapping per clip")

@@ -1,10 +1,64 @@
-"""`eagle predict` sub-commands from this module (thin: parse arguments, call the library)."""
+"""`eagle predict vq2d` (thin: parse arguments, build the config, call eagle_cli.model.runner)."""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
 
 import typer
 
 
 def register(predict_app: typer.Typer) -> None:
     """Add this module's commands to the `predict` group."""
-    return None
+    predict_app.command("vq2d")(predict_vq2d_cmd)
+
+
+def predict_vq2d_cmd(
+    annotations: Annotated[Path, typer.Option("--annotations", help="vq_<split>.json (or test_unannotated)")],
+    cache: Annotated[Path, typer.Option("--cache", help="frame cache folder from `eagle preprocess`")],
+    out: Annotated[Path, typer.Option("--out", help="challenge prediction file PRED.json")],
+    config: Annotated[Path | None, typer.Option("--config", help="YAML/TOML EagleConfig")] = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="config override, e.g. amm.enabled=false")
+    ] = None,
+    device: Annotated[str | None, typer.Option(help="cpu or cuda")] = None,
+    backbone: Annotated[str | None, typer.Option(help="fhog | dinov2_vits14 | dinov2_vitb14")] = None,
+    weights: Annotated[Path | None, typer.Option(help="local DINOv2 checkpoint (official format)")] = None,
+    sam_weights: Annotated[Path | None, typer.Option("--sam-weights", help="local SAM checkpoint")] = None,
+    method: Annotated[str | None, typer.Option(help="eagle | template")] = None,
+    scan: Annotated[str | None, typer.Option(help="backward | forward over [0, query_frame)")] = None,
+    workers: Annotated[int | None, typer.Option(help="processes over queries")] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="replace a finished PRED.json, recompute")
+    ] = False,
+    limit: Annotated[int | None, typer.Option(help="only the first N valid query sets")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+) -> None:
+    """Localize every valid visual query: resumable per-query records + a challenge-format file."""
+    from eagle_cli.config import EagleConfig
+    from eagle_cli.model.runner import predict_vq2d
+
+    cfg = EagleConfig.from_file(config) if config else EagleConfig()
+    cfg = cfg.with_overrides(list(set_ or []))
+    flags = {
+        ("backbone", "device"): device,
+        ("backbone", "name"): backbone,
+        ("backbone", "weights"): None if weights is None else str(weights),
+        ("mask", "sam_weights"): None if sam_weights is None else str(sam_weights),
+        ("schedule", "scan"): scan,
+        ("runner", "workers"): workers,
+    }
+    data = cfg.model_dump()
+    for (section, key), value in flags.items():  # typed values: no YAML parsing of paths
+        if value is not None:
+            data[section][key] = value
+    if method is not None:
+        data["method"] = method
+    cfg = EagleConfig.from_dict(data, source="command line")
+    s = predict_vq2d(annotations, cache, out, cfg, overwrite=overwrite, limit=limit, show_progress=not quiet)
+    typer.echo(
+        f"wrote {s.out}: {s.num_queries} queries ({s.computed} computed, {s.reused} reused from "
+        f"{s.out}.queries/), {s.frames} frames in {s.seconds:.1f} s "
+        f"({s.frames_per_second:.1f} frames/s wall, {s.frames_per_cpu_second:.1f} per CPU-second), "
+        f"config {s.config_hash}"
+    )

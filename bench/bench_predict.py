@@ -1,0 +1,170 @@
+"""Accuracy and speed of `eagle predict vq2d` on an `eagle synth` set (issue 5 item 11).
+
+For EAGLE (default config), each ablation of the paper's tables (config flags), the backward/forward
+scan, and the template baseline: tAP25, stAP25, recovery, success (eval.vq2d.evaluate_vq2d, official
+semantics), processed frames per CPU-second and per wall second (single process), and per-stage CPU
+ms per frame from the per-query records. The machine is shared, so CPU time is the speed to read.
+
+Full: 14 clips x 3 query sets (>= 40 valid queries), 150-250 frames at 5 fps. Quick: 3 x 3, 60-90 frames
+and only the main variants. Usage:
+    python bench/bench_predict.py [--quick] [--keep DIR] [--variants eagle template ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+BENCH = "predict"
+
+# name -> config overrides (the paper's ablation switches)
+VARIANTS: dict[str, list[str]] = {
+    "eagle": [],
+    "eagle_forward_scan": ["schedule.scan=forward"],
+    "no_amm_memory": ["amm.enabled=false"],
+    "no_glm_memory": ["glm.enabled=false"],
+    "amm_query_fifo": ["amm.query_permanent=false"],
+    "glm_query_fifo": ["glm.static_permanent=false"],
+    "no_modulator_P": ["amm.use_modulator=false"],
+    "no_reweighting_W": ["amm.use_reweighting=false"],
+    "crop_ratio_1.0": ["amm.crop_area_ratios=[1.0]"],
+    "crop_ratio_1.2": ["amm.crop_area_ratios=[1.44, 1.0]"],
+    "crop_ratio_2.0": ["amm.crop_area_ratios=[4.0, 2.25, 1.44, 1.0]"],
+    "s_conf_0.2": ["amm.admit_conf=0.2"],
+    "s_conf_0.4": ["amm.admit_conf=0.4"],
+    "s_conf_0.8": ["amm.admit_conf=0.8"],
+    "template": ["method=template"],
+}
+QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template"]
+METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
+
+
+def make_dataset(root: Path, quick: bool) -> Path:
+    from eagle_cli.cli.main import run_cli
+
+    ds = root / "synth"
+    clips, frames = ("3", "60-90") if quick else ("14", "150-250")
+    # --workers 1: in-process generation (a spawned pool hung here once under heavy machine load)
+    synth = f"synth --out {ds} --clips {clips} --queries-per-clip 3 --frames {frames} --resolution 640x360"
+    rc = run_cli([*synth.split(), "--difficulty", "medium", "--seed", "7", "--workers", "1"])
+    if rc != 0:
+        raise RuntimeError("eagle synth failed")
+    ann, cache = ds / "vq_val.json", ds / "cache"
+    rc = run_cli(["preprocess", "--annotations", str(ann), "--clips", str(ds / "clips"), "--out", str(cache),
+                  "--workers", "1", "--quiet"])
+    if rc != 0:
+        raise RuntimeError("eagle preprocess failed")
+    return ds
+
+
+def stage_ms_per_frame(out: Path) -> dict[str, float]:
+    """Sum of each timing stage over the per-query records / processed frames, in ms."""
+    totals: dict[str, float] = defaultdict(float)
+    frames = 0
+    for f in sorted(Path(f"{out}.queries").glob("*/*.json")):
+        rec = json.loads(f.read_text())
+        frames += len(rec["frames"])
+        for k, v in rec.get("timings", {}).items():
+            if k not in ("frames", "updates", "reverts"):  # counters, not seconds
+                totals[k] += float(v)
+    return {k: 1e3 * v / max(frames, 1) for k, v in totals.items()}
+
+
+def backbone_rows(quick: bool) -> list[dict]:
+    """CPU ms per 448x448 frame of the weight-free backbone, one torch thread, batches of 1 and 8."""
+    import time
+
+    import cv2
+    import numpy as np
+    import torch
+
+    from eagle_cli.config import BackboneConfig
+    from eagle_cli.model.backbones import build_backbone
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    bb = build_backbone(BackboneConfig(name="fhog"))
+    rng = np.random.default_rng(0)
+    base = cv2.resize(rng.uniform(0, 1, (28, 28, 3)).astype(np.float32), (448, 448))
+    img = np.clip(base + rng.normal(0, 0.05, base.shape), 0, 1).astype(np.float32)
+    rows = []
+    reps = 5 if quick else 20
+    for b in (1, 8):
+        x = torch.from_numpy(np.repeat(img[None], b, 0)).permute(0, 3, 1, 2).contiguous()
+        w0 = time.process_time()
+        while time.process_time() - w0 < 1.0:  # short warm-ups left the first timed loop ~50% slow
+            bb(x)
+        t0 = time.process_time()
+        for _ in range(reps):
+            bb(x)
+        ms = 1e3 * (time.process_time() - t0) / (reps * b)
+        rows.append({"bench": BENCH, "metric": f"fhog.cpu_ms_per_frame.batch{b}", "value": ms, "unit": "ms"})
+    return rows
+
+
+def run(quick: bool, keep: str | None = None, variants: list[str] | None = None) -> list[dict]:
+    from eagle_cli.config import EagleConfig
+    from eagle_cli.model.runner import predict_vq2d
+    from eval.vq2d import evaluate_vq2d
+
+    tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_predict_"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = backbone_rows(quick)
+    try:
+        ds = tmp / "synth" if (tmp / "synth" / "cache").is_dir() else make_dataset(tmp, quick)
+        gt = json.loads((ds / "vq_val.json").read_text())
+        names = variants or (QUICK_VARIANTS if quick else list(VARIANTS))
+        for name in names:
+            cfg = EagleConfig().with_overrides(VARIANTS[name])
+            out = tmp / "pred" / f"{name}.json"
+            s = predict_vq2d(ds / "vq_val.json", ds / "cache", out, cfg, overwrite=True, show_progress=False)
+            m = evaluate_vq2d(gt, json.loads(out.read_text())).metrics
+            base = {"bench": BENCH, "variant": name, "queries": s.num_queries}
+            for k, unit in METRICS.items():
+                rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
+            rows.append(
+                {
+                    **base,
+                    "metric": f"{name}.frames_per_cpu_s",
+                    "value": s.frames_per_cpu_second,
+                    "unit": "frames/s",
+                }
+            )
+            rows.append(
+                {
+                    **base,
+                    "metric": f"{name}.frames_per_wall_s",
+                    "value": s.frames_per_second,
+                    "unit": "frames/s",
+                }
+            )
+            for stage, ms in sorted(stage_ms_per_frame(out).items()):
+                rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
+    finally:
+        if not keep:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--keep", default=None, help="work folder to keep (and reuse its synth set)")
+    ap.add_argument("--variants", nargs="*", default=None, choices=list(VARIANTS), help="subset to run")
+    args = ap.parse_args()
+    rows = run(args.quick, args.keep, args.variants)
+    for r in rows:
+        print(f"{r['metric']:<48s} {r['value']:>10.3f} {r['unit']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

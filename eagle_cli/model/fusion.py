@@ -1,0 +1,164 @@
+"""Dual-branch fusion F_N = A_sigma(F) + kappa(H_J), the decoder D, the mask, its box and s_conf.
+
+Weight-free default (no checkpoint): on the native cell grid,
+
+    p = (1 - w) * a + w * kappa(j)
+
+with a = the AMM mask channel calibrated to the query's own levels (context -> 0, target -> 1),
+j = the GLM response calibrated to the query's own peak, and the weight-free kappa = a max filter
+over the GLM's estimated target extent (the DCF response is a Gaussian bump at the centre; the
+max filter spreads it over the target so that it can vote for the whole object). With the
+default w = 0.5 and mask threshold 0.5 a cell needs support from both branches (a strong AMM
+response far from any GLM response stays at <= 0.5). p is upsampled to pixels (bilinear, cell
+centres on pixel centres) and thresholded to the mask.
+
+Learned fusion (checkpoint in cfg.fusion.checkpoint, keys `kappa.*`, `decoder.*`): kappa =
+conv3x3-BN-ReLU (1 -> D) on the raw GLM map, decoder = conv3x3-ReLU-conv3x3 (D -> 1) logits on
+A_sigma(F) + kappa(H_J), p = sigmoid.
+
+Box: the bounding rectangle of the selected connected components of the mask: the component
+holding the peak of p, plus every component that overlaps the GLM's target box (centred on the
+GLM peak, side = the estimated target size). The mask threshold is cfg.fusion.mask_threshold,
+lowered to relative_threshold * max(p) for frames whose peak is weaker (but >= min_peak), so a weak
+yet clear detection still yields a box while its s_conf stays low. s_conf = mean p inside the
+mask; P_av = s_conf, P_lambda = mean of the mask's p above lambda, P_max = max. With an empty mask
+(max p < min_peak): s_conf = P_av = P_max = max p, P_lambda = 0, box and centre NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from eagle_cli.errors import InputError
+
+
+def weight_free_fusion(
+    amm_fg: torch.Tensor,
+    glm_score: torch.Tensor,
+    size_cells: torch.Tensor,
+    mode: str = "product",
+    glm_weight: float = 0.5,
+) -> torch.Tensor:
+    """amm_fg (B, H, W), glm_score (B, H, W) in [0, 1], size_cells (B,) -> p (B, H, W) in [0, 1]."""
+    out = torch.empty_like(amm_fg)
+    for i in range(amm_fg.shape[0]):
+        k = int(2 * round(0.5 * float(size_cells[i])) + 1)
+        k = max(1, min(k, 2 * max(amm_fg.shape[-2:]) - 1))
+        spread = F.max_pool2d(glm_score[i][None, None], k, stride=1, padding=k // 2)[0, 0]
+        spread = spread[: amm_fg.shape[-2], : amm_fg.shape[-1]]
+        if mode == "product":
+            out[i] = amm_fg[i] * spread
+        else:
+            out[i] = (1.0 - glm_weight) * amm_fg[i] + glm_weight * spread
+    return out.clamp(0.0, 1.0)
+
+
+class LearnedFusion(nn.Module):
+    """kappa (conv-bn-relu, 1 -> D) + decoder (D -> 1 logits), trained from a checkpoint."""
+
+    def __init__(self, channels: int, hidden: int = 16) -> None:
+        super().__init__()
+        self.kappa = nn.Sequential(nn.Conv2d(1, channels, 3, padding=1), nn.BatchNorm2d(channels), nn.ReLU())
+        self.decoder = nn.Sequential(
+            nn.Conv2d(channels, hidden, 3, padding=1), nn.ReLU(), nn.Conv2d(hidden, 1, 3, padding=1)
+        )
+
+    def forward(self, amm_out: torch.Tensor, glm_raw: torch.Tensor) -> torch.Tensor:
+        """amm_out (B, D, H, W), glm_raw (B, H, W) -> p (B, H, W)."""
+        return torch.sigmoid(self.decoder(amm_out + self.kappa(glm_raw[:, None]))[:, 0])
+
+
+def load_checkpoint(path: str | Path, required_prefixes: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """Read a trained-parts state dict; InputError naming the file and the missing key groups."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: fusion checkpoint not found (expected a torch state dict .pt)")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises many types here
+        raise InputError(f"{path}: cannot read checkpoint ({exc})") from None
+    if not isinstance(state, dict):
+        raise InputError(f"{path}: expected a state dict, found {type(state).__name__}")
+    missing = [p for p in required_prefixes if not any(k.startswith(p + ".") for k in state)]
+    if missing:
+        raise InputError(
+            f"{path}: checkpoint lacks keys {', '.join(p + '.*' for p in missing)} "
+            f"(has {sorted({k.split('.')[0] for k in state})})"
+        )
+    return state
+
+
+def sub_state(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    return {k[len(prefix) + 1 :]: v for k, v in state.items() if k.startswith(prefix + ".")}
+
+
+def upsample_cells_to_pixels(p_cells: np.ndarray, stride: int, size: int) -> np.ndarray:
+    """(H, W) cell map -> (size, size) pixel map; cell centres land on pixel centres (bilinear)."""
+    h, w = p_cells.shape
+    up = cv2.resize(p_cells.astype(np.float32), (w * stride, h * stride), interpolation=cv2.INTER_LINEAR)
+    out = np.zeros((size, size), np.float32)
+    hh, ww = min(size, up.shape[0]), min(size, up.shape[1])
+    out[:hh, :ww] = up[:hh, :ww]
+    return out
+
+
+@dataclass
+class FrameOutput:
+    mask: np.ndarray  # (S, S) bool
+    box: np.ndarray  # (4,) xyxy letterboxed, NaN if none
+    center: np.ndarray  # (2,) mask centroid (x, y), NaN if none
+    s_conf: float
+    p_av: float
+    p_lambda: float
+    p_max: float
+
+
+def mask_from_probability(
+    prob: np.ndarray,
+    threshold: float,
+    lam: float,
+    glm_box: np.ndarray | None = None,
+    relative: float = 0.0,
+    min_peak: float = 0.0,
+) -> FrameOutput:
+    """prob (S, S) in [0, 1] -> mask (selected components), box, centroid and the probability stats.
+
+    The mask is prob > t with t = threshold, lowered to relative * max(prob) when that is smaller
+    and max(prob) >= min_peak (so a weak but clear peak still gives a box; its low probabilities
+    keep s_conf low). relative = 0 disables the adaptive part.
+    """
+    pmax = float(prob.max()) if prob.size else 0.0
+    if relative > 0 and pmax >= min_peak:
+        threshold = min(threshold, relative * pmax)
+    binary = (prob > threshold).astype(np.uint8)
+    nan2, nan4 = np.full(2, np.nan), np.full(4, np.nan)
+    pmax_all = float(prob.max()) if prob.size else 0.0
+    if not binary.any():
+        return FrameOutput(np.zeros(prob.shape, bool), nan4, nan2, pmax_all, pmax_all, 0.0, pmax_all)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    masked = np.where(binary > 0, prob, -1.0)
+    peak_label = labels.flat[int(np.argmax(masked))]
+    keep = {int(peak_label)}
+    if glm_box is not None and np.all(np.isfinite(glm_box)):
+        x1, y1, x2, y2 = glm_box
+        for lab in range(1, n):
+            bx, by, bw, bh = stats[lab, :4]
+            if bx < x2 and bx + bw > x1 and by < y2 and by + bh > y1:
+                keep.add(lab)
+    mask = np.isin(labels, sorted(keep))
+    ys, xs = np.nonzero(mask)
+    vals = prob[ys, xs]
+    box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], dtype=np.float64)
+    w = vals.astype(np.float64)
+    center = np.array([np.average(xs + 0.5, weights=w), np.average(ys + 0.5, weights=w)])
+    above = vals[vals > lam]
+    p_av = float(vals.mean())
+    p_lam = float(above.mean()) if above.size else 0.0
+    return FrameOutput(mask, box, center, p_av, p_av, p_lam, float(vals.max()))

@@ -1,0 +1,151 @@
+"""Temporal post-processing: per-frame scores -> the response window (paper: Inference; VQLoC).
+
+Rule (all ratios in `PostprocessConfig`):
+1. median filter of length `median_window` (5) over the processed frames, padded per `median_edge`
+   ('nearest' repeats the end values; 'zeros' is scipy.signal.medfilt, as VQLoC uses);
+2. local maxima: maximal runs of equal values whose neighbours on both sides (where they exist) are
+   lower; a run touching the end of the curve counts (a curve rising to the query frame peaks there);
+   a plateau's position is its most recent frame;
+3. keep peaks strictly above `peak_ratio` (0.8) x the highest smoothed value;
+4. take the most recent surviving peak;
+5. grow a window backwards and forwards from it while the smoothed score stays >= `window_ratio` (0.7)
+   x that peak, never past a gap in the frame numbers and never at or past `query_frame`;
+6. response track = the window's boxes; query score = the peak's smoothed value.
+
+Fallbacks (recorded in `info["fallback"]`):
+- no processed frame (query_frame == 0): empty track, score 0 ("no_frames");
+- every score 0 or non-finite (NaN counts as 0): empty track, score 0 ("no_signal");
+- a flat non-zero curve is one plateau, hence one peak: the window covers all of it ("flat");
+- a single processed frame with a non-zero score is its own window ("single_frame").
+Missing boxes inside the window (NaN rows) are handled by `fill_window_boxes` (`missing_box`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from eagle_cli.config import PostprocessConfig
+
+
+def median_smooth(scores: np.ndarray, window: int, edge: str = "nearest") -> np.ndarray:
+    """(n,) scores -> (n,) running median of length `window` (odd), padded per `edge`."""
+    x = np.nan_to_num(np.asarray(scores, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    if window <= 1 or x.size == 0:
+        return x.copy()
+    if window % 2 == 0:
+        raise ValueError(f"median window must be odd, got {window}")
+    if edge == "zeros":
+        return median_filter(x, size=window, mode="constant", cval=0.0)
+    return median_filter(x, size=window, mode=edge)
+
+
+def local_maxima(x: np.ndarray) -> np.ndarray:
+    """Indices of local maxima of (n,) x: the last index of each maximal equal-valued run that is
+    higher than its existing neighbours (an end of the curve counts as a lower neighbour)."""
+    n = x.size
+    peaks: list[int] = []
+    i = 0
+    while i < n:
+        j = i
+        while j + 1 < n and x[j + 1] == x[i]:
+            j += 1
+        left_ok = i == 0 or x[i - 1] < x[i]
+        right_ok = j == n - 1 or x[j + 1] < x[i]
+        if left_ok and right_ok:
+            peaks.append(j)
+        i = j + 1
+    return np.asarray(peaks, dtype=np.int64)
+
+
+def select_response_window(
+    frames: np.ndarray, scores: np.ndarray, cfg: PostprocessConfig, query_frame: int
+) -> tuple[int, int, float, np.ndarray, dict[str, Any]]:
+    """Choose the response window among the processed frames.
+
+    frames: (n,) int ascending frame numbers; scores: (n,) raw per-frame scores.
+    Returns (start_idx, end_idx, peak_score, smoothed, info): inclusive indexes into the processed
+    arrays (end_idx = start_idx - 1 = -1 for an empty window), the query score, the (n,) smoothed curve
+    (NaN for frames >= query_frame, which are ignored: the window never reaches the query frame) and
+    diagnostics (peak index, peaks, surviving peaks, fallback name or None).
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    scores = np.asarray(scores, dtype=np.float64)
+    if frames.shape != scores.shape:
+        raise ValueError(f"frames {frames.shape} and scores {scores.shape} differ")
+    if np.any(np.diff(frames) <= 0):
+        raise ValueError("frames must be strictly ascending")
+    n = int(np.searchsorted(frames, query_frame, side="left"))  # frames >= query_frame are ignored
+    smoothed = np.full(frames.shape, np.nan)
+    s = median_smooth(scores[:n], cfg.median_window, cfg.median_edge)
+    smoothed[:n] = s
+    info: dict[str, Any] = {"fallback": None, "peak_idx": None, "peaks": [], "surviving_peaks": []}
+    if n == 0:
+        info["fallback"] = "no_frames"
+        return 0, -1, 0.0, smoothed, info
+    top = float(s.max())
+    if top <= 0.0:
+        info["fallback"] = "no_signal"
+        return 0, -1, 0.0, smoothed, info
+    if n == 1:
+        info["fallback"] = "single_frame"
+    elif np.all(s == top):
+        info["fallback"] = "flat"
+    peaks = local_maxima(s)
+    surviving = peaks[s[peaks] > cfg.peak_ratio * top]
+    info["peaks"] = peaks.tolist()
+    info["surviving_peaks"] = surviving.tolist()
+    p = int(surviving.max())  # frames ascend, so the largest index is the most recent
+    peak = float(s[p])
+    thr = cfg.window_ratio * peak
+    lo = p
+    while lo - 1 >= 0 and s[lo - 1] >= thr and frames[lo] - frames[lo - 1] == 1:
+        lo -= 1
+    hi = p
+    while hi + 1 < n and s[hi + 1] >= thr and frames[hi + 1] - frames[hi] == 1:
+        hi += 1
+    info["peak_idx"] = p
+    return lo, hi, peak, smoothed, info
+
+
+def fill_window_boxes(
+    boxes: np.ndarray, start: int, end: int, peak_idx: int | None, mode: str
+) -> tuple[int, int, np.ndarray]:
+    """Make every frame of the window [start, end] carry a box.
+
+    boxes: (n, 4) xyxy with NaN rows where nothing was found.
+    mode 'nearest': a missing box copies the nearest valid box inside the window (ties: the earlier);
+    mode 'shrink': the window shrinks to the longest run of valid boxes, preferring the run holding
+    the peak. Returns (start, end, (end - start + 1, 4) boxes); an empty window (end < start) when the
+    window holds no valid box at all.
+    """
+    if end < start:
+        return start, end, np.zeros((0, 4))
+    win = np.asarray(boxes[start : end + 1], dtype=np.float64)
+    ok = np.all(np.isfinite(win), axis=1)
+    if not ok.any():
+        return start, start - 1, np.zeros((0, 4))
+    if mode == "nearest":
+        good = np.flatnonzero(ok)
+        pos = np.arange(win.shape[0])
+        nearest = good[np.argmin(np.abs(pos[:, None] - good[None, :]), axis=1)]  # argmin: first = earlier
+        return start, end, win[nearest]
+    if mode != "shrink":
+        raise ValueError(f"unknown missing_box mode {mode!r}")
+    runs: list[tuple[int, int]] = []
+    i = 0
+    while i < ok.size:
+        if ok[i]:
+            j = i
+            while j + 1 < ok.size and ok[j + 1]:
+                j += 1
+            runs.append((i, j))
+            i = j + 1
+        else:
+            i += 1
+    rel_peak = None if peak_idx is None else peak_idx - start
+    holding = [r for r in runs if rel_peak is not None and r[0] <= rel_peak <= r[1]]
+    a, b = holding[0] if holding else max(runs, key=lambda r: (r[1] - r[0], r[1]))
+    return start + a, start + b, win[a : b + 1]

@@ -1,0 +1,335 @@
+"""EAGLE VQL-2D localizer: composes the backbone, the AMM and GLM memories and the fusion.
+
+`EagleLocalizer.localize(query)`:
+1. initialize: initial query mask (SAM or GrabCut, `initial_mask.py`), features of the query
+   frame and its augmented copies (flip, translate, blur), AMM bank + sigma (N_init iterations),
+   GLM static snapshots + DCF c (N_init iterations), calibration levels.
+2. track: the search window [0, query_frame) in `cfg.schedule.scan` order (backward default);
+   each frame: features (whole letterboxed frame, no motion prior) -> A_sigma(F) and the GLM
+   score map (scale pyramid) -> fusion -> mask -> box, s_conf, P statistics.
+3. update_memory (online schedule): on update frames (every processed frame for the first
+   `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), sharp (not
+   blur-flagged) result is admitted to both banks and both learners take N_update iterations.
+   The global s_conf is the mean s_conf of the last `revert_window` processed frames; when it
+   falls below `revert_conf` updates halt and both memories revert to the query-only state; they
+   resume once the global s_conf is back at or above `revert_conf`.
+
+Features are scaled by one constant per query (1 / RMS cell norm of the query frame), so filter
+responses are comparable across frames. Timings are CPU seconds (time.process_time) per stage.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from eagle_cli.config import EagleConfig
+from eagle_cli.model.amm import AppearanceModel, augment_query
+from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.fusion import (
+    FrameOutput,
+    LearnedFusion,
+    load_checkpoint,
+    mask_from_probability,
+    sub_state,
+    upsample_cells_to_pixels,
+    weight_free_fusion,
+)
+from eagle_cli.model.glm import LocalisationModel, target_size_cells
+from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
+from eagle_cli.model.memory import admits, mask_bbox
+
+MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
+
+
+def is_update_frame(k: int, dense_frames: int, sparse_every: int) -> bool:
+    """k-th processed frame (0-based): every frame for the first `dense_frames`, then every `sparse_every`
+    (the first sparse update comes `sparse_every` frames after the last dense one)."""
+    if k < dense_frames:
+        return True
+    return (k - (dense_frames - 1)) % max(1, sparse_every) == 0
+
+
+def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
+    """(n, S, S, 3) uint8 RGB -> (n, 3, S, S) float32 in [0, 1]."""
+    arr = np.ascontiguousarray(frames if frames.ndim == 4 else frames[None])
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+@dataclass
+class TrackerState:
+    """What changes while scanning one query."""
+
+    amm: AppearanceModel
+    glm: LocalisationModel
+    feat_scale: float
+    valid_rect: tuple[float, float, float, float]
+    window: deque = field(default_factory=deque)
+    halted: bool = False
+    processed: int = 0
+    updates: int = 0
+    reverts: int = 0
+    query_wh: np.ndarray | None = None  # (2,) query mask box width, height (letterboxed pixels)
+
+
+class EagleLocalizer:
+    """api.Localizer for EAGLE. `backbone` defaults to build_backbone(cfg.backbone); `initial_mask_fn`
+    (crop_frame (S,S,3), crop_box (4,), cfg.mask) -> (S,S) mask defaults to initial_query_mask."""
+
+    def __init__(
+        self,
+        cfg: EagleConfig,
+        backbone: Backbone | None = None,
+        *,
+        initial_mask_fn: MaskFn | None = None,
+    ) -> None:
+        self.cfg = cfg
+        torch.set_num_threads(max(1, cfg.schedule.num_threads))
+        if backbone is None:
+            from eagle_cli.model.backbones import build_backbone
+
+            backbone = build_backbone(cfg.backbone)
+        self.backbone = backbone
+        if initial_mask_fn is None:
+            from eagle_cli.model.initial_mask import initial_query_mask
+
+            initial_mask_fn = initial_query_mask
+        self.initial_mask_fn = initial_mask_fn
+        self.label_encoder = None
+        self.weight_encoder = None
+        self.learned_fusion: LearnedFusion | None = None
+        if cfg.fusion.checkpoint:
+            self._load_checkpoint(cfg.fusion.checkpoint)
+        self.state: TrackerState | None = None
+        self.debug: list[dict] | None = None  # per-frame diagnostics when set to a list
+        self.update_times = {"amm": 0.0, "glm": 0.0}
+
+    def _load_checkpoint(self, path: str) -> None:
+        state = load_checkpoint(path, ("label_encoder", "weight_encoder", "kappa", "decoder"))
+        d = self.cfg.amm.label_dim
+        self.label_encoder = LearnedLabelEncoder(d).eval()
+        self.weight_encoder = LearnedWeightEncoder(d).eval()
+        self.learned_fusion = LearnedFusion(d).eval()
+        try:
+            self.label_encoder.load_state_dict(sub_state(state, "label_encoder"))
+            self.weight_encoder.load_state_dict(sub_state(state, "weight_encoder"))
+            self.learned_fusion.load_state_dict(
+                {
+                    **{"kappa." + k: v for k, v in sub_state(state, "kappa").items()},
+                    **{"decoder." + k: v for k, v in sub_state(state, "decoder").items()},
+                }
+            )
+        except RuntimeError as exc:
+            from eagle_cli.errors import InputError
+
+            raise InputError(f"{path}: checkpoint does not match label_dim={d} ({exc})") from None
+
+    # -- features ----------------------------------------------------------------------------
+    @torch.no_grad()
+    def features(self, frames: np.ndarray, scale: float = 1.0) -> torch.Tensor:
+        """(n, S, S, 3) uint8 -> (n, C, S/stride, S/stride) float32 times `scale`."""
+        return self.backbone(frames_to_tensor(frames)).float().cpu() * scale
+
+    # -- initialize --------------------------------------------------------------------------
+    @torch.no_grad()
+    def initialize(self, query: QueryInput) -> TrackerState:
+        cfg = self.cfg
+        stride = self.backbone.stride
+        mask = np.asarray(self.initial_mask_fn(query.crop_frame, query.crop_box, cfg.mask), np.float32)
+        x1, y1, x2, y2 = query.crop_box
+        box_area = max(1.0, (x2 - x1) * (y2 - y1))
+        if float((mask > 0.5).sum()) < cfg.amm.min_mask_fraction * box_area:
+            # degenerate segmentation (GrabCut on tiny crops): fall back to the crop box itself
+            mask = np.zeros(query.crop_frame.shape[:2], np.float32)
+            bx1, by1 = int(np.floor(max(0.0, x1))), int(np.floor(max(0.0, y1)))
+            bx2, by2 = int(np.ceil(x2)), int(np.ceil(y2))
+            mask[by1 : max(by1 + 1, by2), bx1 : max(bx1 + 1, bx2)] = 1.0
+        pairs = [(query.crop_frame, mask)]
+        if cfg.amm.augment_query and cfg.amm.n_augment > 0:
+            pairs += augment_query(query.crop_frame, mask, cfg.amm, np.random.default_rng(cfg.seed))
+        feats = self.features(np.stack([p[0] for p in pairs]))
+        feat_scale = float(1.0 / torch.sqrt((feats[0] ** 2).sum(0).mean()).clamp(min=1e-6))
+        feats = feats * feat_scale
+        lb = query.frames.letterbox
+        valid = (float(lb.pad_x), float(lb.pad_y), float(lb.pad_x + lb.new_w), float(lb.pad_y + lb.new_h))
+        amm = AppearanceModel(cfg.amm, self.label_encoder, self.weight_encoder)
+        glm = LocalisationModel(cfg.glm, stride)
+        amm_samples, glm_samples = [], []
+        for f, (_, m) in zip(feats, pairs, strict=True):
+            a = amm.make_sample(f, m, stride, valid)
+            g = glm.make_sample(f, m, static=True)
+            if a is not None and g is not None:
+                amm_samples.append(a)
+                glm_samples.append(g)
+        amm.set_query(amm_samples)
+        box = mask_bbox(mask)
+        assert box is not None
+        glm.set_query(glm_samples, target_size_cells(box, stride))
+        window: deque = deque(maxlen=max(1, cfg.schedule.revert_window))
+        self.state = TrackerState(amm, glm, feat_scale, valid, window)
+        self.state.query_wh = np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float64)
+        return self.state
+
+    # -- track one frame ---------------------------------------------------------------------
+    @torch.no_grad()
+    def track(self, feat: torch.Tensor, timings: dict[str, float]) -> tuple[FrameOutput, float]:
+        """feat (1, C, H, W) scaled features -> (frame output, calibrated GLM peak)."""
+        st = self.state
+        assert st is not None
+        cfg = self.cfg
+        stride = self.backbone.stride
+        t0 = time.process_time()
+        amm_out = st.amm.apply(feat)
+        t1 = time.process_time()
+        resp = st.glm.respond(feat)
+        t2 = time.process_time()
+        if self.learned_fusion is not None:
+            p_cells = self.learned_fusion(amm_out, resp.raw)[0]
+        else:
+            a = st.amm.foreground(amm_out)
+            p_cells = weight_free_fusion(
+                a, resp.score, resp.size_cells, cfg.fusion.mode, cfg.fusion.glm_weight
+            )[0]
+        size = feat.shape[-1] * stride
+        prob = upsample_cells_to_pixels(p_cells.numpy(), stride, size)
+        t3 = time.process_time()
+        score = resp.score[0]
+        iy, ix = divmod(int(torch.argmax(score)), score.shape[-1])
+        half = 0.5 * float(resp.size_cells[0]) * stride
+        cx, cy = (ix + 0.5) * stride, (iy + 0.5) * stride
+        glm_box = np.array([cx - half, cy - half, cx + half, cy + half])
+        out = mask_from_probability(
+            prob,
+            cfg.fusion.mask_threshold,
+            cfg.vq3d.lam,
+            glm_box,
+            cfg.fusion.relative_threshold,
+            cfg.fusion.min_peak,
+        )
+        if self.debug is not None:
+            a_dbg = st.amm.foreground(amm_out)[0]
+            self.debug.append(
+                dict(
+                    glm_peak=float(resp.peak[0]),
+                    glm_raw=float(resp.raw_peak[0]) / st.glm.h_ref,
+                    rho=float(resp.scale[0]),
+                    amm_max=float(a_dbg.max()),
+                    p_max=float(p_cells.max()),
+                    glm_xy=(cx, cy),
+                )
+            )
+        if (
+            np.isfinite(out.box).all()
+            and float(resp.size_cells[0]) < cfg.fusion.small_box_cells
+            and st.query_wh is not None
+        ):
+            # tiny target (a cell or two): the upsampled cell map cannot give its extent; use the
+            # query box scaled by the GLM's scale estimate, centred on the mask centroid
+            w, h = st.query_wh / float(resp.scale[0])
+            cx, cy = out.center
+            out.box = np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+        t4 = time.process_time()
+        for k, dt in (("amm", t1 - t0), ("glm", t2 - t1), ("fusion", t3 - t2), ("mask_box", t4 - t3)):
+            timings[k] = timings.get(k, 0.0) + dt
+        return out, float(resp.peak[0])
+
+    # -- online memory update ----------------------------------------------------------------
+    @torch.no_grad()
+    def update_memory(self, feat: torch.Tensor, out: FrameOutput, frame: int, blurred: bool) -> bool:
+        """Apply the online schedule after one processed frame; True when the memories were updated."""
+        st = self.state
+        assert st is not None
+        sch = self.cfg.schedule
+        k = st.processed
+        st.processed += 1
+        st.window.append(out.s_conf)
+        global_conf = float(np.mean(st.window))
+        if st.halted:
+            if global_conf >= sch.revert_conf:
+                st.halted = False
+        elif len(st.window) == st.window.maxlen and global_conf < sch.revert_conf:
+            st.halted = True
+            st.reverts += 1
+            st.amm.revert()
+            st.glm.revert()
+            return False
+        if st.halted or not is_update_frame(k, sch.dense_frames, sch.sparse_every):
+            return False
+        if not admits(out.s_conf, blurred, self.cfg.amm.admit_conf) or not np.isfinite(out.box).all():
+            return False
+        mask = out.mask.astype(np.float32)
+        stride = self.backbone.stride
+        a = st.amm.make_sample(feat[0], mask, stride, st.valid_rect)
+        g = st.glm.make_sample(feat[0], mask, static=False)
+        if a is None or g is None:
+            return False
+        st.amm.admit(a, frame)
+        st.glm.admit(g, frame)
+        t0 = time.process_time()
+        st.amm.update()
+        t1 = time.process_time()
+        st.glm.update()
+        self.update_times["amm"] += t1 - t0
+        self.update_times["glm"] += time.process_time() - t1
+        st.updates += 1
+        return True
+
+    # -- whole query -------------------------------------------------------------------------
+    def localize(self, query: QueryInput, progress: ProgressFn | None = None) -> LocalizationResult:
+        cfg = self.cfg
+        timings: dict[str, float] = {}
+        self.update_times = {"amm": 0.0, "glm": 0.0}
+        t0 = time.process_time()
+        st = self.initialize(query)
+        timings["init"] = time.process_time() - t0
+        order = list(range(query.query_frame))
+        if cfg.schedule.scan == "backward":
+            order.reverse()
+        n = len(order)
+        boxes = np.full((n, 4), np.nan)
+        centers = np.full((n, 2), np.nan)
+        scores, p_av, p_lam, p_max = (np.zeros(n) for _ in range(4))
+        blur = np.asarray(query.frames.blur_flags, bool)
+        bs = max(1, cfg.schedule.batch_frames)
+        for start in range(0, n, bs):
+            idx = order[start : start + bs]
+            t = time.process_time()
+            imgs = query.frames.frames(idx)
+            t1 = time.process_time()
+            feats = self.features(imgs, st.feat_scale)
+            t2 = time.process_time()
+            timings["read"] = timings.get("read", 0.0) + t1 - t
+            timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1
+            for j, fno in enumerate(idx):
+                i = start + j
+                out, peak = self.track(feats[j : j + 1], timings)
+                st.glm.record(peak)
+                boxes[i], centers[i] = out.box, out.center
+                scores[i], p_av[i], p_lam[i], p_max[i] = out.s_conf, out.p_av, out.p_lambda, out.p_max
+                t3 = time.process_time()
+                self.update_memory(feats[j : j + 1], out, fno, bool(blur[fno]) if fno < blur.size else False)
+                timings["update"] = timings.get("update", 0.0) + time.process_time() - t3
+            if progress is not None:
+                progress(len(idx))
+        timings["update_amm"] = self.update_times["amm"]
+        timings["update_glm"] = self.update_times["glm"]
+        timings["total"] = time.process_time() - t0
+        timings["frames"] = float(n)
+        timings["updates"] = float(st.updates)
+        timings["reverts"] = float(st.reverts)
+        sort = np.argsort(np.asarray(order, dtype=np.int64), kind="stable")
+        return LocalizationResult(
+            frames=np.asarray(order, dtype=np.int64)[sort],
+            scores=scores[sort],
+            boxes=boxes[sort],
+            centers=centers[sort],
+            p_av=p_av[sort],
+            p_lambda=p_lam[sort],
+            p_max=p_max[sort],
+            timings=timings,
+        )

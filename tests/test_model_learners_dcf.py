@@ -1,0 +1,76 @@
+"""The GLM's DCF recovers a planted filter, and the GLM localises a planted target."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from eagle_cli.config import GLMConfig
+from eagle_cli.model.filters import apply_filter
+from eagle_cli.model.glm import LocalisationModel
+from eagle_cli.model.optim import steepest_descent
+from eagle_cli.model.residuals import GLMResidual
+
+DT = torch.float64
+
+
+def test_dcf_recovers_planted_filter_in_the_regression_regime() -> None:
+    """Labels made by a planted filter (S = 1: pure regression, tiny lambda) -> the filter comes back."""
+    g = torch.Generator().manual_seed(0)
+    feats = torch.randn(4, 6, 16, 16, generator=g, dtype=DT)
+    c_true = torch.randn(1, 6, 4, 4, generator=g, dtype=DT)
+    labels = apply_filter(feats, c_true)
+    ones = torch.ones_like(labels)
+    module = GLMResidual(feats, labels, ones, ones, reg_lambda=1e-4, filter_size=4)
+    res = steepest_descent(module, torch.zeros_like(c_true), 150)
+    err = float((res.x - c_true).norm() / c_true.norm())
+    assert err < 1e-3
+
+
+def test_dcf_recovers_planted_filter_with_hinge_background() -> None:
+    """Regression (S = 1) where the planted filter scores > 0, hinge (S = 0, G = 0) elsewhere: the
+    planted filter's residual is 0 everywhere, so it minimises the loss up to the tiny ridge, and
+    the descent must come back to it although half the cells only see the hinge."""
+    g = torch.Generator().manual_seed(1)
+    feats = torch.randn(6, 5, 14, 14, generator=g, dtype=DT)
+    c_true = torch.randn(1, 5, 4, 4, generator=g, dtype=DT)
+    h = apply_filter(feats, c_true)
+    fg = (h > 0).to(DT)
+    labels = h * fg
+    module = GLMResidual(feats, labels, fg, torch.ones_like(fg), reg_lambda=1e-4, filter_size=4)
+    assert float(module.residual(c_true).abs().max()) == 0.0
+    res = steepest_descent(module, torch.zeros_like(c_true), 300)
+    cos = float((res.x * c_true).sum() / (res.x.norm() * c_true.norm()))
+    assert cos > 0.99
+
+
+def _plant(frame: np.ndarray, patch: np.ndarray, x: int, y: int) -> None:
+    frame[:, y : y + patch.shape[1], x : x + patch.shape[2]] = patch
+
+
+def test_glm_localises_planted_target_in_new_frames() -> None:
+    """A random-feature 'object' planted in random-feature frames: after learning from one frame the
+    GLM's response peaks at the object's new location in other frames."""
+    rng = np.random.default_rng(2)
+    c, n, size = 8, 40, 6  # target 6x6 cells in a 40x40 map
+    patch = rng.normal(size=(c, size, size)).astype(np.float32)
+    cfg = GLMConfig(target_cells=4.0, scales=(1.0,), n_init=10, sample_cells=28)
+    stride = 8
+    glm = LocalisationModel(cfg, stride)
+    train = rng.normal(size=(c, n, n)).astype(np.float32)
+    _plant(train, patch, 10, 20)
+    mask = np.zeros((n * stride, n * stride), np.float32)
+    mask[20 * stride : 26 * stride, 10 * stride : 16 * stride] = 1
+    sample = glm.make_sample(torch.from_numpy(train), mask, static=True)
+    assert sample is not None
+    glm.set_query([sample], query_size_cells=6.0)
+    hits = 0
+    for _ in range(5):
+        test = rng.normal(size=(c, n, n)).astype(np.float32)
+        x, y = rng.integers(2, n - size - 2, size=2)
+        _plant(test, patch, int(x), int(y))
+        resp = glm.respond(torch.from_numpy(test)[None])
+        iy, ix = np.unravel_index(int(torch.argmax(resp.score[0])), resp.score.shape[-2:])
+        cx, cy = x + size / 2, y + size / 2  # object centre in cells
+        hits += abs(ix + 0.5 - cx) <= 1.5 and abs(iy + 0.5 - cy) <= 1.5
+    assert hits == 5

@@ -1,0 +1,90 @@
+"""Weight-free label encoders, fusion, mask -> box / s_conf statistics, checkpoint errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from eagle_cli.errors import InputError
+from eagle_cli.model.fusion import load_checkpoint, mask_from_probability, weight_free_fusion
+from eagle_cli.model.label_encoder import (
+    LearnedWeightEncoder,
+    WeightFreeLabelEncoder,
+    WeightFreeWeightEncoder,
+)
+
+
+def test_weight_free_label_channels() -> None:
+    m = torch.zeros(1, 1, 9, 9)
+    m[0, 0, 2:7, 2:7] = 1  # 5x5 target centred at cell (4, 4)
+    p = WeightFreeLabelEncoder(True)(m)
+    assert p.shape == (1, 3, 9, 9)
+    assert torch.equal(p[0, 0], m[0, 0])
+    assert p[0, 1, 4, 4] > 0 and p[0, 1, 0, 0] < 0  # interior positive inside, negative outside
+    assert p[0, 2, 4, 4] == pytest.approx(1.0)  # centre-ness peaks at the centroid
+    assert p[0, 2, 4, 4] > p[0, 2, 2, 2] > p[0, 2, 0, 0]
+    assert torch.equal(WeightFreeLabelEncoder(False)(m), m)  # 'w/o P' ablation: the mask only
+
+
+def test_weight_free_class_balance() -> None:
+    m = torch.zeros(1, 1, 10, 10)
+    m[0, 0, :2, :5] = 1  # p_fg = 0.1
+    w = WeightFreeWeightEncoder(True)(m)
+    assert w[0, 0, 0, 0] == pytest.approx(np.sqrt(0.5 / 0.1))
+    assert w[0, 0, 9, 9] == pytest.approx(np.sqrt(0.5 / 0.9))
+    # equal total squared weight per class (the point of the balance)
+    assert float((w**2 * m).sum()) == pytest.approx(float((w**2 * (1 - m)).sum()))
+    assert torch.equal(WeightFreeWeightEncoder(False)(m), torch.ones_like(m))  # 'w/o W'
+
+
+def test_learned_weight_encoder_starts_at_one() -> None:
+    w = LearnedWeightEncoder(16)(torch.rand(2, 1, 7, 7))
+    assert torch.allclose(w, torch.ones_like(w))
+
+
+def test_product_fusion_needs_both_branches() -> None:
+    a = torch.zeros(1, 9, 9)
+    a[0, 1:4, 1:4] = 1.0  # AMM target-like region at top-left
+    a[0, 5:8, 5:8] = 1.0  # and a look-alike at bottom-right
+    j = torch.zeros(1, 9, 9)
+    j[0, 6, 6] = 1.0  # GLM peak only at the bottom-right one
+    p = weight_free_fusion(a, j, torch.tensor([3.0]), "product")
+    assert torch.equal(p[0, 5:8, 5:8], torch.ones(3, 3))  # spread by a 3x3 max filter
+    assert float(p[0, 1:4, 1:4].max()) == 0.0
+    s = weight_free_fusion(a, j, torch.tensor([3.0]), "sum", 0.5)
+    assert float(s[0, 2, 2]) == pytest.approx(0.5) and float(s[0, 6, 6]) == pytest.approx(1.0)
+
+
+def test_mask_box_picks_the_peak_component_and_reports_stats() -> None:
+    prob = np.zeros((100, 100), np.float32)
+    prob[10:20, 10:30] = 0.9  # component A (peak 0.95 inside)
+    prob[15, 15] = 0.95
+    prob[60:70, 60:65] = 0.7  # component B, far away
+    out = mask_from_probability(prob, threshold=0.5, lam=0.8)
+    assert out.box.tolist() == [10, 10, 30, 20]
+    vals = prob[10:20, 10:30]
+    assert out.s_conf == pytest.approx(float(vals.mean()))
+    assert out.p_av == out.s_conf
+    assert out.p_lambda == pytest.approx(float(vals[vals > 0.8].mean()))
+    assert out.p_max == pytest.approx(0.95)
+    # a component overlapping the GLM box joins: box = union rectangle
+    out2 = mask_from_probability(prob, 0.5, 0.8, glm_box=np.array([58.0, 58.0, 62.0, 62.0]))
+    assert out2.box.tolist() == [10, 10, 65, 70]
+
+
+def test_empty_mask_gives_nan_box_and_max_probability() -> None:
+    prob = np.full((50, 50), 0.2, np.float32)
+    prob[3, 4] = 0.45
+    out = mask_from_probability(prob, 0.5, 0.6)
+    assert np.isnan(out.box).all() and np.isnan(out.center).all()
+    assert out.s_conf == pytest.approx(0.45) and out.p_max == pytest.approx(0.45) and out.p_lambda == 0.0
+
+
+def test_checkpoint_errors_name_file_and_keys(tmp_path) -> None:
+    with pytest.raises(InputError, match="not found"):
+        load_checkpoint(tmp_path / "none.pt", ("kappa",))
+    path = tmp_path / "ck.pt"
+    torch.save({"kappa.0.weight": torch.zeros(1)}, path)
+    with pytest.raises(InputError, match=r"decoder\.\*"):
+        load_checkpoint(path, ("kappa", "decoder"))
