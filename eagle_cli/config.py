@@ -289,13 +289,15 @@ class SynthConfig(_Section):
     preset: str = "veryfast"
     depth_zip_level: int = Field(1, description="zlib level of the depth array in the geometry sidecar")
     easy: SynthDifficulty = SynthDifficulty(
-        object_scale=1.35, distractors_per_target=1, distractor_similarity=0.2, occluders_per_target=0,
+        object_scale=2.0, distractors_per_target=1, distractor_similarity=0.2, occluders_per_target=0,
         clutter_objects=3, blur_scale=0.5, jitter_scale=0.6, fast_turn_prob=0.15, exposure_sigma=0.03,
         noise_sigma=1.5,
     )
-    medium: SynthDifficulty = SynthDifficulty()
+    # Objects are scaled up from real-world sizes so that their boxes in the 448 letterbox (10-60 px,
+    # 1.5-8 cells at stride 8) match the range of Ego4D response tracks; at 1.0 most were 1-3 cells.
+    medium: SynthDifficulty = SynthDifficulty(object_scale=1.6)
     hard: SynthDifficulty = SynthDifficulty(
-        object_scale=0.75, distractors_per_target=3, distractor_similarity=0.85, occluders_per_target=2,
+        object_scale=1.15, distractors_per_target=3, distractor_similarity=0.85, occluders_per_target=2,
         clutter_objects=8, blur_scale=1.6, jitter_scale=1.5, fast_turn_prob=0.45, exposure_sigma=0.08,
         noise_sigma=4.0,
     )

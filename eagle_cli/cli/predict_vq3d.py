@@ -1,10 +1,189 @@
-"""`eagle predict` sub-commands from this module (thin: parse arguments, call the library)."""
+"""`eagle predict vq3d` and `eagle predict all` (thin: parse arguments, call the library)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+WEIGHTINGS = "fw|last|p_av|p_lambda|p_max|s_conf|egoloc|uniform"
 
 
 def register(predict_app: typer.Typer) -> None:
     """Add this module's commands to the `predict` group."""
-    return None
+    predict_app.command("vq3d")(predict_vq3d)
+    predict_app.command("all")(predict_all)
+
+
+def _config(config: Path | None, overrides: list[str]):
+    from eagle_cli.config import EagleConfig
+
+    cfg = EagleConfig.from_file(config) if config else EagleConfig()
+    return cfg.with_overrides(overrides) if overrides else cfg
+
+
+def predict_vq3d(
+    annotations: Annotated[Path, typer.Option("--annotations", help="VQ3D annotations vq3d_<split>.json")],
+    mapping: Annotated[
+        Path, typer.Option("--mapping", help="mapping_vq2d_to_vq3d_queries_annotations_<split>.json")
+    ],
+    vq2d_pred: Annotated[Path, typer.Option("--vq2d-pred", help="VQ2D prediction file (challenge format)")],
+    vq2d_annotations: Annotated[
+        Path, typer.Option("--vq2d-annotations", help="VQ2D annotations vq_<split>.json")
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", help="merged results file for `eagle evaluate vq3d --results`")
+    ],
+    geometry: Annotated[str, typer.Option("--geometry", help="given | colmap | vggt")] = "given",
+    geometry_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--geometry-dir",
+            help="folder of <clip_uid>.npz sidecars (given: poses+K+depth; colmap/vggt: known "
+            "poses and K used for alignment and GT vectors)",
+        ),
+    ] = None,
+    poses_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--poses-dir", help="sidecars with benchmark poses for alignment/GT, if not --geometry-dir"
+        ),
+    ] = None,
+    cache: Annotated[
+        Path | None, typer.Option("--cache", help="frame cache (eagle preprocess), for colmap/vggt")
+    ] = None,
+    clips: Annotated[
+        Path | None, typer.Option("--clips", help="folder of <clip_uid>.mp4 if not in --cache")
+    ] = None,
+    align: Annotated[
+        str | None,
+        typer.Option(
+            "--align",
+            help="none | umeyama | ransac | pycolmap (default auto: none for given, ransac otherwise)",
+        ),
+    ] = None,
+    weighting: Annotated[str | None, typer.Option("--weighting", help=WEIGHTINGS + " (default fw)")] = None,
+    depth_mode: Annotated[str | None, typer.Option("--depth-mode", help="point | patch | box")] = None,
+    vggt_weights: Annotated[
+        Path | None, typer.Option("--vggt-weights", help="local VGGT-1B checkpoint")
+    ] = None,
+    plots: Annotated[Path | None, typer.Option("--plots", help="write <clip_uid>.ply and .png here")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --out")] = False,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML/TOML EagleConfig")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="config override, e.g. vq3d.zeta=2")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+) -> int:
+    """Lift 2D response tracks to 3D: pred_3d_vec_world / pred_3d_vec in the official results layout."""
+    from rich.console import Console
+
+    from eagle_cli.errors import InputError
+    from eagle_cli.vq3d.predict import VQ3DJob, check_inputs_exist, run_vq3d
+
+    overrides = list(set_ or [])
+    if align is not None:
+        overrides.append(f"vq3d.align={align}")
+    if weighting is not None:
+        overrides.append(f"vq3d.weighting={weighting}")
+    if depth_mode is not None:
+        overrides.append(f"vq3d.depth_mode={depth_mode}")
+    cfg = _config(config, overrides)
+    if geometry not in ("given", "colmap", "vggt"):
+        raise InputError(f"--geometry {geometry!r}: expected given, colmap or vggt")
+    check_inputs_exist(
+        {
+            "annotations": annotations,
+            "mapping": mapping,
+            "vq2d_pred": vq2d_pred,
+            "vq2d_annotations": vq2d_annotations,
+        }
+    )
+    job = VQ3DJob(
+        annotations=annotations,
+        mapping=mapping,
+        vq2d_pred=vq2d_pred,
+        vq2d_annotations=vq2d_annotations,
+        out=out,
+        geometry=geometry,
+        geometry_dir=geometry_dir,
+        poses_dir=poses_dir,
+        cache=cache,
+        clips_dir=clips,
+        vggt_weights=vggt_weights,
+        plots=plots,
+        overwrite=overwrite,
+        cfg=cfg,
+        progress=not quiet,
+    )
+    summary = run_vq3d(job)
+    Console(stderr=True).print(
+        f"VQ3D: {summary['queries']} queries, {summary['with_pred_3d_vec_world']} with pred_3d_vec_world, "
+        f"{summary['with_pred_3d_vec']} with pred_3d_vec, {summary['seconds']:.1f} s -> {summary['out']}"
+    )
+    return 0
+
+
+def predict_all(
+    annotations: Annotated[Path, typer.Option("--annotations", help="VQ2D annotations vq_<split>.json")],
+    vq3d_annotations: Annotated[
+        Path, typer.Option("--vq3d-annotations", help="VQ3D annotations vq3d_<split>.json")
+    ],
+    mapping: Annotated[
+        Path, typer.Option("--mapping", help="mapping_vq2d_to_vq3d_queries_annotations_<split>.json")
+    ],
+    cache: Annotated[Path, typer.Option("--cache", help="frame cache folder from `eagle preprocess`")],
+    pred2d: Annotated[
+        Path, typer.Option("--pred2d", help="where to write the VQ2D prediction file PRED.json")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="merged VQ3D results file")],
+    geometry: Annotated[str, typer.Option("--geometry", help="given | colmap | vggt")] = "given",
+    geometry_dir: Annotated[
+        Path | None, typer.Option("--geometry-dir", help="<clip_uid>.npz sidecars")
+    ] = None,
+    poses_dir: Annotated[
+        Path | None, typer.Option("--poses-dir", help="sidecars with benchmark poses")
+    ] = None,
+    vggt_weights: Annotated[
+        Path | None, typer.Option("--vggt-weights", help="local VGGT-1B checkpoint")
+    ] = None,
+    plots: Annotated[Path | None, typer.Option("--plots", help="write <clip_uid>.ply and .png here")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace existing outputs")] = False,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML/TOML EagleConfig")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="config override, e.g. vq3d.zeta=2")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+) -> int:
+    """VQ2D then VQ3D in one go: `eagle predict vq2d` into --pred2d, then `eagle predict vq3d` into --out."""
+    from rich.console import Console
+
+    from eagle_cli.model.runner import predict_vq2d as run_vq2d
+    from eagle_cli.utils.io import refuse_overwrite
+    from eagle_cli.vq3d.predict import VQ3DJob, check_inputs_exist, run_vq3d
+
+    cfg = _config(config, list(set_ or []))
+    check_inputs_exist({"annotations": annotations, "vq3d_annotations": vq3d_annotations, "mapping": mapping})
+    refuse_overwrite(out, overwrite)  # before the (long) 2D step
+    console = Console(stderr=True)
+    s2 = run_vq2d(annotations, cache, pred2d, cfg, overwrite=overwrite, show_progress=not quiet)
+    console.print(f"VQ2D: {s2.num_queries} queries ({s2.computed} computed, {s2.reused} reused) -> {pred2d}")
+    job = VQ3DJob(
+        annotations=vq3d_annotations,
+        mapping=mapping,
+        vq2d_pred=pred2d,
+        vq2d_annotations=annotations,
+        out=out,
+        geometry=geometry,
+        geometry_dir=geometry_dir,
+        poses_dir=poses_dir,
+        cache=cache,
+        vggt_weights=vggt_weights,
+        plots=plots,
+        overwrite=overwrite,
+        cfg=cfg,
+        progress=not quiet,
+    )
+    s3 = run_vq3d(job)
+    console.print(
+        f"VQ3D: {s3['queries']} queries, {s3['with_pred_3d_vec_world']} with pred_3d_vec_world, "
+        f"{s3['with_pred_3d_vec']} with pred_3d_vec -> {s3['out']}"
+    )
+    return 0
