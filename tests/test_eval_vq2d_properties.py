@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -35,8 +36,15 @@ def case_from(tracks, preds, scores):
 def test_gt_as_predictions_scores_perfectly(tracks, score):
     gt, _ = files_from_case(case_from(tracks, [[] for _ in tracks], [0.0] * len(tracks)))
     m = evaluate_vq2d(gt, annotations_to_predictions(gt, score=score)).metrics
-    assert (m["tAP"], m["tAP_25"], m["stAP"], m["stAP_25"]) == (1.0, 1.0, 1.0, 1.0)
-    assert (m["recovery"], m["success"], m["num_queries"]) == (100.0, 100.0, len(tracks))
+    # Every detection is a TP at precision 1, so AP is the sum of the recall steps 1/N. Summed in
+    # floating point (numpy pairwise, as the official scorer does) that is 1 only up to rounding:
+    # e.g. N = 24 gives 0.9999999999999999 in the official scorer too.
+    n = len(tracks)
+    mrec = np.concatenate([[0.0], np.arange(1, n + 1) / n])
+    expected_ap = float(np.sum(mrec[1:] - mrec[:-1]))
+    assert m["tAP_25"] == expected_ap and m["stAP_25"] == expected_ap
+    assert m["tAP"] == pytest.approx(1.0, abs=1e-12) and m["stAP"] == pytest.approx(1.0, abs=1e-12)
+    assert (m["recovery"], m["success"], m["num_queries"]) == (100.0, 100.0, n)
 
 
 @st.composite
