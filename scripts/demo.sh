@@ -26,6 +26,9 @@ echo "== eagle evaluate vq2d"
 $EAGLE evaluate vq2d --gt "$DATA/vq_val.json" --pred "$OUT/pred_vq2d.json" --json "$OUT/metrics_vq2d.json" \
     --per-query "$OUT/per_query_vq2d.csv"
 
+echo "== eagle plot vq2d (score curves + track overlays)"
+$EAGLE plot vq2d --annotations "$DATA/vq_val.json" --pred "$OUT/pred_vq2d.json" --cache "$CACHE" --out "$OUT/plots"
+
 echo "== eagle predict vq3d (given geometry)"
 $EAGLE predict vq3d --annotations "$DATA/vq3d_val.json" \
     --mapping "$DATA/mapping_vq2d_to_vq3d_queries_annotations_val.json" \

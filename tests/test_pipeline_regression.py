@@ -54,15 +54,16 @@ def pipeline(tmp_path_factory) -> dict:
     metrics["vq3d_eagle"] = json.loads(m3.read_text())
     (out / "all_metrics.json").write_text(json.dumps(metrics, indent=2))
     print(json.dumps(metrics, indent=2))
-    return metrics
+    return {"metrics": metrics, "ann": data / "vq_val.json", "cache": cache, "out": out}
 
 
 def test_metrics_do_not_regress(pipeline):
+    metrics = pipeline["metrics"]
     floors = json.loads(FLOORS.read_text())["floors"]
     failures = []
     for group, keys in floors.items():
         for key, bound in keys.items():
-            value = pipeline[group][key]
+            value = metrics[group][key]
             if key == "L2":  # lower is better: the floor is a ceiling
                 if not value <= bound:
                     failures.append(f"{group}.{key} = {value:.4f} > ceiling {bound}")
@@ -72,7 +73,32 @@ def test_metrics_do_not_regress(pipeline):
 
 
 def test_every_query_is_scored(pipeline):
-    n = pipeline["vq2d_eagle"]["num_queries"]
+    metrics = pipeline["metrics"]
+    n = metrics["vq2d_eagle"]["num_queries"]
     assert n == DATASET["clips"] * DATASET["queries_per_clip"]
-    assert pipeline["vq2d_template"]["num_queries"] == n
-    assert pipeline["vq3d_eagle"]["num_queries"] == n
+    assert metrics["vq2d_template"]["num_queries"] == n
+    assert metrics["vq3d_eagle"]["num_queries"] == n
+
+
+def test_plot_writes_score_curves_and_overlays(pipeline, tmp_path):
+    import cv2
+
+    pics = tmp_path / "plots"
+    assert run_cli(["plot", "vq2d", "--annotations", str(pipeline["ann"]), "--pred",
+                    str(pipeline["out"] / "pred_eagle.json"), "--cache", str(pipeline["cache"]),
+                    "--out", str(pics)]) == 0
+    n = pipeline["metrics"]["vq2d_eagle"]["num_queries"]
+    scores = sorted(pics.glob("*_scores.png"))
+    assert len(scores) == n
+    for png in scores:
+        img = cv2.imread(str(png))
+        assert img is not None and img.shape[0] > 100 and img.std() > 5  # a real picture, not blank
+    for png in pics.glob("*_track.png"):
+        img = cv2.imread(str(png))
+        assert img.shape[0] == 224 and img.shape[1] % 224 == 0
+
+
+def test_plot_without_records_is_a_clear_error(tmp_path, capsys):
+    rc = run_cli(["plot", "vq2d", "--annotations", "x.json", "--pred", str(tmp_path / "none.json"),
+                  "--out", str(tmp_path)])
+    assert rc == 2 and "no per-query records" in capsys.readouterr().err
