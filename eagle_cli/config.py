@@ -136,6 +136,14 @@ class FusionConfig(_Section):
         0.0,
         description="target side (cells) below which the box = query box / GLM scale (0 = off)",
     )
+    window_factor: float = Field(
+        0.0, description="mask kept inside this x the expected target size (query / GLM scale) around the "
+        "peak of p (0 = off)"
+    )
+    spread_factor: float = Field(
+        0.0, description="s_conf x min(1, factor x expected area / thresholded area): a map answering far "
+        "beyond the expected size scores low (0 = off)"
+    )
     checkpoint: str | None = Field(
         None, description="trained P/W/kappa/decoder state dict (torch .pt); None = weight-free defaults"
     )
@@ -146,6 +154,12 @@ class ScheduleConfig(_Section):
     sparse_every: int = Field(25, description="then update every N frames")
     revert_conf: float = Field(0.4, description="halt updates and revert below this global s_conf")
     scan: Literal["backward", "forward"] = "backward"
+    center_features: bool = Field(
+        False, description="subtract the query frame's per-channel feature mean from every frame's features"
+    )
+    standardize_features: bool = Field(
+        False, description="and divide by the query frame's per-channel std (needs center_features)"
+    )
     revert_window: int = Field(10, description="global s_conf = mean s_conf of the last N processed frames")
     batch_frames: int = Field(8, description="frames per backbone batch")
     num_threads: int = Field(

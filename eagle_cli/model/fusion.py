@@ -23,6 +23,12 @@ lowered to relative_threshold * max(p) for frames whose peak is weaker (but >= m
 yet clear detection still yields a box while its s_conf stays low. s_conf = mean p inside the
 mask; P_av = s_conf, P_lambda = mean of the mask's p above lambda, P_max = max. With an empty mask
 (max p < min_peak): s_conf = P_av = P_max = max p, P_lambda = 0, box and centre NaN.
+
+Optional size priors (off by default; `fusion.window_factor`, `fusion.spread_factor`), given the
+expected target size (query box / GLM scale): the mask is cut to a window of window_factor x that
+size around the peak of p, and s_conf is multiplied by min(1, spread_factor x expected area /
+thresholded area), so a map that answers everywhere (target gone, background lit up) scores low.
+With them on, s_conf = P_av x that gate (P_av itself stays the mean).
 """
 
 from __future__ import annotations
@@ -127,6 +133,9 @@ def mask_from_probability(
     glm_box: np.ndarray | None = None,
     relative: float = 0.0,
     min_peak: float = 0.0,
+    expected_wh: np.ndarray | None = None,
+    window_factor: float = 0.0,
+    spread_factor: float = 0.0,
 ) -> FrameOutput:
     """prob (S, S) in [0, 1] -> mask (selected components), box, centroid and the probability stats.
 
@@ -138,6 +147,22 @@ def mask_from_probability(
     if relative > 0 and pmax >= min_peak:
         threshold = min(threshold, relative * pmax)
     binary = (prob > threshold).astype(np.uint8)
+    spread_gate = 1.0
+    if expected_wh is not None and np.all(np.isfinite(expected_wh)) and binary.any():
+        exp_area = max(1.0, float(expected_wh[0] * expected_wh[1]))
+        if spread_factor > 0:
+            # a mask spread far beyond the query's expected size is not a detection (background
+            # answering everywhere): scale s_conf down by the excess of the thresholded area
+            spread_gate = min(1.0, spread_factor * exp_area / float(binary.sum()))
+        if window_factor > 0:
+            # keep the mask inside a window of window_factor x the expected size around the peak
+            iy, ix = divmod(int(np.argmax(prob)), prob.shape[1])
+            hw, hh = 0.5 * window_factor * expected_wh[0], 0.5 * window_factor * expected_wh[1]
+            x0, x1 = max(0, int(ix + 0.5 - hw)), int(np.ceil(ix + 0.5 + hw))
+            y0, y1 = max(0, int(iy + 0.5 - hh)), int(np.ceil(iy + 0.5 + hh))
+            win = np.zeros_like(binary)
+            win[y0:y1, x0:x1] = 1
+            binary &= win
     nan2, nan4 = np.full(2, np.nan), np.full(4, np.nan)
     pmax_all = float(prob.max()) if prob.size else 0.0
     if not binary.any():
@@ -161,4 +186,5 @@ def mask_from_probability(
     above = vals[vals > lam]
     p_av = float(vals.mean())
     p_lam = float(above.mean()) if above.size else 0.0
-    return FrameOutput(mask, box, center, p_av, p_av, p_lam, float(vals.max()))
+    s_conf = p_av * spread_gate
+    return FrameOutput(mask, box, center, s_conf, p_av, p_lam, float(vals.max()))

@@ -14,8 +14,12 @@
    falls below `revert_conf` updates halt and both memories revert to the query-only state; they
    resume once the global s_conf is back at or above `revert_conf`.
 
-Features are scaled by one constant per query (1 / RMS cell norm of the query frame), so filter
-responses are comparable across frames. Timings are CPU seconds (time.process_time) per stage.
+Features are centred on the query frame's per-channel mean (`schedule.center_features`; optionally
+also divided by its per-channel std), then scaled by one constant per query (1 / RMS cell norm of the
+query frame), so filter responses are comparable across frames. Centring keeps the linear AMM / GLM
+filters (learned from zero in a few steepest-descent steps, i.e. close to matched filters) from
+answering to feature energy (texture, saturated colour) instead of to the target.
+Timings are CPU seconds (time.process_time) per stage.
 """
 
 from __future__ import annotations
@@ -68,6 +72,8 @@ class TrackerState:
     amm: AppearanceModel
     glm: LocalisationModel
     feat_scale: float
+    feat_mean: torch.Tensor | None  # (C,) subtracted from every frame's features
+    feat_std: torch.Tensor | None  # (C,) then divided
     valid_rect: tuple[float, float, float, float]
     window: deque = field(default_factory=deque)
     halted: bool = False
@@ -131,9 +137,20 @@ class EagleLocalizer:
 
     # -- features ----------------------------------------------------------------------------
     @torch.no_grad()
-    def features(self, frames: np.ndarray, scale: float = 1.0) -> torch.Tensor:
-        """(n, S, S, 3) uint8 -> (n, C, S/stride, S/stride) float32 times `scale`."""
-        return self.backbone(frames_to_tensor(frames)).float().cpu() * scale
+    def features(
+        self,
+        frames: np.ndarray,
+        scale: float = 1.0,
+        mean: torch.Tensor | None = None,
+        std: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(n, S, S, 3) uint8 -> (n, C, S/stride, S/stride) float32: ((F - mean) / std) * scale."""
+        f = self.backbone(frames_to_tensor(frames)).float().cpu()
+        if mean is not None:
+            f = f - mean[None, :, None, None]
+        if std is not None:
+            f = f / std[None, :, None, None]
+        return f * scale
 
     # -- initialize --------------------------------------------------------------------------
     @torch.no_grad()
@@ -153,6 +170,20 @@ class EagleLocalizer:
         if cfg.amm.augment_query and cfg.amm.n_augment > 0:
             pairs += augment_query(query.crop_frame, mask, cfg.amm, np.random.default_rng(cfg.seed))
         feats = self.features(np.stack([p[0] for p in pairs]))
+        feat_mean, feat_std = None, None
+        if cfg.schedule.center_features:
+            # per-channel mean of the query frame's valid area: a linear filter on non-negative features
+            # otherwise answers to feature energy (texture, bright colour) rather than to the target
+            lb0 = query.frames.letterbox
+            ys = slice(int(lb0.pad_y // stride), int(np.ceil((lb0.pad_y + lb0.new_h) / stride)))
+            xs = slice(int(lb0.pad_x // stride), int(np.ceil((lb0.pad_x + lb0.new_w) / stride)))
+            valid_feats = feats[0, :, ys, xs]
+            feat_mean = valid_feats.mean(dim=(-2, -1))
+            feats = feats - feat_mean[None, :, None, None]
+            if cfg.schedule.standardize_features:
+                # equal say for every channel (the 11 colour channels against the 31 HOG ones)
+                feat_std = valid_feats.std(dim=(-2, -1)).clamp(min=1e-3)
+                feats = feats / feat_std[None, :, None, None]
         feat_scale = float(1.0 / torch.sqrt((feats[0] ** 2).sum(0).mean()).clamp(min=1e-6))
         feats = feats * feat_scale
         lb = query.frames.letterbox
@@ -171,7 +202,7 @@ class EagleLocalizer:
         assert box is not None
         glm.set_query(glm_samples, target_size_cells(box, stride))
         window: deque = deque(maxlen=max(1, cfg.schedule.revert_window))
-        self.state = TrackerState(amm, glm, feat_scale, valid, window)
+        self.state = TrackerState(amm, glm, feat_scale, feat_mean, feat_std, valid, window)
         self.state.query_wh = np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float64)
         return self.state
 
@@ -210,6 +241,9 @@ class EagleLocalizer:
             glm_box,
             cfg.fusion.relative_threshold,
             cfg.fusion.min_peak,
+            None if st.query_wh is None else st.query_wh / float(resp.scale[0]),
+            cfg.fusion.window_factor,
+            cfg.fusion.spread_factor,
         )
         if self.debug is not None:
             a_dbg = st.amm.foreground(amm_out)[0]
@@ -301,7 +335,7 @@ class EagleLocalizer:
             t = time.process_time()
             imgs = query.frames.frames(idx)
             t1 = time.process_time()
-            feats = self.features(imgs, st.feat_scale)
+            feats = self.features(imgs, st.feat_scale, st.feat_mean, st.feat_std)
             t2 = time.process_time()
             timings["read"] = timings.get("read", 0.0) + t1 - t
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1

@@ -1,0 +1,34 @@
+"""The optional size priors of the weight-free mask read-out (fusion.window_factor / spread_factor),
+checked on hand-built probability maps whose areas are worked out by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eagle_cli.model.fusion import mask_from_probability
+
+
+def test_spread_gate_scales_s_conf_by_the_excess_area() -> None:
+    # a 40 x 50 px plateau at 0.9 (2000 px); expected target 10 x 10 px -> gate = 2 * 100 / 2000 = 0.1
+    prob = np.zeros((100, 100), np.float32)
+    prob[10:50, 20:70] = 0.9
+    out = mask_from_probability(prob, 0.5, 0.6, expected_wh=np.array([10.0, 10.0]), spread_factor=2.0)
+    assert abs(out.p_av - 0.9) < 1e-5  # float32 mean
+    assert abs(out.s_conf - 0.9 * 0.1) < 1e-5
+    # a mask no larger than twice the expected area keeps s_conf = P_av
+    small = np.zeros((100, 100), np.float32)
+    small[40:50, 40:50] = 0.8
+    out = mask_from_probability(small, 0.5, 0.6, expected_wh=np.array([10.0, 10.0]), spread_factor=2.0)
+    assert out.s_conf == out.p_av and abs(out.p_av - 0.8) < 1e-5
+
+
+def test_window_cuts_the_mask_around_the_peak() -> None:
+    # plateau 0.6 over rows 0-99, cols 0-99 with a peak 1.0 at (row 50, col 30); window 2 x (10 x 20)
+    prob = np.full((100, 100), 0.6, np.float32)
+    prob[50, 30] = 1.0
+    out = mask_from_probability(prob, 0.5, 0.6, expected_wh=np.array([10.0, 20.0]), window_factor=2.0)
+    # half sizes 10 (x) and 20 (y) around the peak pixel centre (30.5, 50.5): cols 20..40, rows 30..70
+    assert out.box.tolist() == [20.0, 30.0, 41.0, 71.0]
+    # off (factor 0): the whole plateau
+    out = mask_from_probability(prob, 0.5, 0.6, expected_wh=np.array([10.0, 20.0]))
+    assert out.box.tolist() == [0.0, 0.0, 100.0, 100.0]
