@@ -14,6 +14,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))  # worker processes of a bench re-import it by name
 
 
 def machine() -> dict:
@@ -44,6 +45,7 @@ def main() -> int:
     for f in files:
         spec = importlib.util.spec_from_file_location(f.stem, f)
         mod = importlib.util.module_from_spec(spec)
+        sys.modules[f.stem] = mod  # so functions handed to worker processes pickle by name
         assert spec.loader is not None
         spec.loader.exec_module(mod)
         t0 = time.perf_counter()

@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from eagle_cli.errors import InputError
+from eagle_cli.synth.annotate import box_record as synth_box_record
 from eagle_cli.utils.io import atomic_write_json, refuse_overwrite
 
 VQ2D_VERSION = "1.0.5"
@@ -238,18 +239,7 @@ def seeded_uuid(rng: np.random.Generator) -> str:
 
 def box_record(box_xyxy: np.ndarray, frame: int, size: tuple[int, int]) -> dict[str, Any]:
     """Ego4D BOX: top-left xywh at original resolution, 5 fps frame number, 30 fps video frame."""
-    x1, y1, x2, y2 = (float(v) for v in box_xyxy)
-    return {
-        "frame_number": int(frame),
-        "x": x1,
-        "y": y1,
-        "width": x2 - x1,
-        "height": y2 - y1,
-        "rotation": 0,
-        "original_width": int(size[0]),
-        "original_height": int(size[1]),
-        "video_frame_number": int(CANONICAL_FPS / CLIP_FPS) * int(frame),
-    }
+    return synth_box_record(np.asarray(box_xyxy, float), frame, size, video_start_frame=0)
 
 
 def clip_record(clip_uid: str, num_frames: int, annotation: dict[str, Any]) -> dict[str, Any]:
