@@ -11,16 +11,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from eagle_cli.synth.camera_path import intrinsics_from_hfov, plan_camera_path  # noqa: E402
-from eagle_cli.synth.effects import CameraEffects, EffectParams, image_motion  # noqa: E402
-from eagle_cli.synth.generate import SynthOptions, _rng, generate_dataset, make_scene  # noqa: E402
-from eagle_cli.synth.render import Renderer  # noqa: E402
-from eagle_cli.synth.sidecar import SidecarWriter  # noqa: E402
-from eagle_cli.synth.video import ClipWriter  # noqa: E402
+from eagle_cli.synth.generate import SynthOptions, generate_dataset, make_scene, render_clip  # noqa: E402
 
 
 def _row(metric: str, value: float, unit: str, **extra: object) -> dict:
@@ -28,36 +21,15 @@ def _row(metric: str, value: float, unit: str, **extra: object) -> dict:
 
 
 def stage_timings(n_frames: int, W: int = 960, H: int = 540) -> list[dict]:
-    """Render, effects, encode and sidecar CPU ms per frame on one clip of one scene."""
+    """Render, effects, encode and sidecar CPU ms per frame on one clip of one scene (the real
+    `render_clip` code path, which times its own stages)."""
     opts = SynthOptions(resolution=(W, H))
     scene = make_scene(opts, 0)
     targets = [o.obj_id for o in scene.objects if o.is_target][:3]
-    c2w = plan_camera_path(scene, _rng(0, 2, 0), n_frames, targets)
-    K = intrinsics_from_hfov(W, H, opts.config.hfov_deg)
-    r = Renderer(scene, K, W, H)
-    fx = CameraEffects(W, H, EffectParams(), _rng(0, 3, 0))
-    t = {"render": 0.0, "effects": 0.0, "encode": 0.0, "sidecar": 0.0}
     with tempfile.TemporaryDirectory() as d:
-        cfg = opts.config
-        with (
-            ClipWriter(Path(d) / "c.mp4", W, H, cfg.fps, cfg.crf, cfg.preset) as vw,
-            SidecarWriter(Path(d) / "g.npz", n_frames, (W, H), cfg.depth_zip_level) as sc,
-        ):
-            for i in range(n_frames):
-                t0 = time.process_time()
-                fr = r.render(c2w[i])
-                t1 = time.process_time()
-                img = fx.apply(fr.image, image_motion(K, c2w[max(i - 1, 0)], c2w[i]))
-                t2 = time.process_time()
-                vw.write(img)
-                t3 = time.process_time()
-                sc.add_depth(fr.depth)
-                t4 = time.process_time()
-                t["render"] += t1 - t0
-                t["effects"] += t2 - t1
-                t["encode"] += t3 - t2
-                t["sidecar"] += t4 - t3
-            sc.finish(K, c2w, np.ones(n_frames, bool))
+        (Path(d) / "clips").mkdir()
+        (Path(d) / "geometry").mkdir()
+        t = render_clip(scene, opts, 0, n_frames, targets, Path(d), "bench").timings
     res = f"{W}x{H}"
     rows = [_row(f"{k}_ms_per_frame", 1000 * v / n_frames, "ms (CPU)", resolution=res) for k, v in t.items()]
     rows.append(_row("render_fps_one_core", n_frames / t["render"], "frames/CPU-s", resolution=res))

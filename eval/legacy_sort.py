@@ -35,42 +35,32 @@ def _dense_ranks(values: np.ndarray) -> list[int]:
     return inv.reshape(-1).tolist()
 
 
+def _sift_down(v: list[int], a: list[int], off: int, i: int, n: int) -> None:
+    """Sift the 1-based heap element i down within a heap of n elements (a[off + k] is element k)."""
+    tmp = a[off + i]
+    vt = v[tmp]
+    j = i << 1
+    while j <= n:
+        if j < n and v[a[off + j]] < v[a[off + j + 1]]:
+            j += 1
+        if vt < v[a[off + j]]:
+            a[off + i] = a[off + j]
+            i = j
+            j += j
+        else:
+            break
+    a[off + i] = tmp
+
+
 def _aheapsort(v: list[int], a: list[int], lo: int, n: int) -> None:
     """numpy's `aheapsort_` on tosort[lo:lo+n] in place (1-based sift-down on the index array)."""
-    # a[lo - 1 + k] is the 1-based element k of the heap
-    off = lo - 1
+    off = lo - 1  # a[lo - 1 + k] is the 1-based element k of the heap
     for l in range(n >> 1, 0, -1):
-        tmp = a[off + l]
-        vt = v[tmp]
-        i = l
-        j = l << 1
-        while j <= n:
-            if j < n and v[a[off + j]] < v[a[off + j + 1]]:
-                j += 1
-            if vt < v[a[off + j]]:
-                a[off + i] = a[off + j]
-                i = j
-                j += j
-            else:
-                break
-        a[off + i] = tmp
+        _sift_down(v, a, off, l, n)
     while n > 1:
-        tmp = a[off + n]
-        vt = v[tmp]
-        a[off + n] = a[off + 1]
+        a[off + 1], a[off + n] = a[off + n], a[off + 1]
         n -= 1
-        i = 1
-        j = 2
-        while j <= n:
-            if j < n and v[a[off + j]] < v[a[off + j + 1]]:
-                j += 1
-            if vt < v[a[off + j]]:
-                a[off + i] = a[off + j]
-                i = j
-                j += j
-            else:
-                break
-        a[off + i] = tmp
+        _sift_down(v, a, off, 1, n)
 
 
 def _aquicksort(v: list[int], n: int) -> list[int]:

@@ -16,6 +16,7 @@ import pytest
 
 from eagle_cli.cli.main import run_cli
 from eagle_cli.datasets import build_spliced_dataset
+from tests.real_fixtures import preprocess_spliced
 
 SIZE = 224
 
@@ -24,22 +25,7 @@ SIZE = 224
 def bench(tmp_path_factory: pytest.TempPathFactory, shared: Path) -> Path:
     out = tmp_path_factory.mktemp("real_predict")
     build_spliced_dataset(shared / "data" / "real", out, seed=0)
-    rc = run_cli(
-        [
-            "preprocess",
-            "--annotations",
-            str(out / "vq_val.json"),
-            "--clips",
-            str(out / "clips"),
-            "--out",
-            str(out / "cache"),
-            "--workers",
-            "1",
-            "--quiet",
-            "--size",
-            str(SIZE),
-        ]
-    )
+    rc = preprocess_spliced(out, SIZE)
     assert rc == 0
     return out
 

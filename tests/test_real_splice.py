@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from data_schemas import validate
-from eagle_cli.cli.main import run_cli
 from eagle_cli.datasets import build_spliced_dataset
 from eagle_cli.errors import InputError
 from eagle_cli.geometry.letterbox import letterbox_image
 from eagle_cli.preprocess.cache import ClipCache
+from tests.real_fixtures import preprocess_spliced
 
 DAVIS_SIZE = (854, 480)
 VOT_SIZE = (480, 360)
@@ -53,20 +53,7 @@ def vot_box(real: Path, position: int) -> list[float]:
 def built(tmp_path_factory: pytest.TempPathFactory, shared: Path) -> Path:
     out = tmp_path_factory.mktemp("real_splice")
     build_spliced_dataset(shared / "data" / "real", out, seed=0)
-    rc = run_cli(
-        [
-            "preprocess",
-            "--annotations",
-            str(out / "vq_val.json"),
-            "--clips",
-            str(out / "clips"),
-            "--out",
-            str(out / "cache"),
-            "--workers",
-            "1",
-            "--quiet",
-        ]
-    )
+    rc = preprocess_spliced(out)
     assert rc == 0
     return out
 
@@ -202,22 +189,7 @@ def test_resized_30fps_variant_is_timestamp_mapped(tmp_path: Path, shared: Path)
         shared / "data" / "real", out, seed=3, fps=30.0, size=(428, 240), clips=["car-shadow__blackswan"]
     )
     ((c, qs, p),) = clips_of(out)
-    rc = run_cli(
-        [
-            "preprocess",
-            "--annotations",
-            str(out / "vq_val.json"),
-            "--clips",
-            str(out / "clips"),
-            "--out",
-            str(out / "cache"),
-            "--workers",
-            "1",
-            "--quiet",
-            "--size",
-            "224",
-        ]
-    )
+    rc = preprocess_spliced(out, 224)
     assert rc == 0
     cache = ClipCache.open(out / "cache", c["clip_uid"])
     assert cache.meta["frame_mapping"]["method"] == "timestamp"

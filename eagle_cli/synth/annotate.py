@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from eagle_cli.geometry.camera import rz_90 as rz_90_homogeneous
 from eagle_cli.synth.scene import SceneObject
 
 VQ2D_VERSION = "1.0.5"
@@ -22,9 +23,8 @@ CLIP_FPS = 5.0
 
 
 def rz_90() -> np.ndarray:
-    """The evaluation's Rz_90 (rotation by -pi/2 about z), 3x3, built with np.cos / np.sin."""
-    a = -np.pi / 2
-    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    """The evaluation's Rz_90 (rotation by -pi/2 about z) as a 3x3 matrix."""
+    return rz_90_homogeneous()[:3, :3]
 
 
 def world_to_scan(p_world: np.ndarray) -> np.ndarray:

@@ -16,21 +16,9 @@ from collections.abc import Callable
 import numpy as np
 
 from eagle_cli.errors import InputError, Problem
+from eagle_cli.geometry.camera import rz_90 as rz_90_homogeneous
 
 PoseLookup = Callable[[str], "tuple[np.ndarray, np.ndarray] | None"]
-
-
-def rz_90_homogeneous() -> np.ndarray:
-    """4x4 Rz_90 exactly as in the evaluation code (cos/sin of -pi/2, not rounded to 0)."""
-    a = -np.pi / 2
-    return np.array(
-        [
-            [np.cos(a), -np.sin(a), 0.0, 0.0],
-            [np.sin(a), np.cos(a), 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
 
 
 def scan_to_world(position: np.ndarray) -> np.ndarray:
