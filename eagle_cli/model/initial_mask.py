@@ -88,6 +88,9 @@ def grabcut_mask(frame: np.ndarray, crop_box: np.ndarray, cfg: MaskConfig) -> tu
     if has_bg and min(sh, sw) >= 2:
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
         try:
+            # GrabCut's k-means draws from OpenCV's process-wide RNG: without a reset a query's mask
+            # would depend on which queries the same process segmented before
+            cv2.setRNGSeed(0)
             cv2.grabCut(sub, labels, None, bgd, fgd, int(cfg.grabcut_iters), cv2.GC_INIT_WITH_MASK)
             fg = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
         except cv2.error:
