@@ -43,6 +43,16 @@ VARIANTS: dict[str, list[str]] = {
     "s_conf_0.8": ["amm.admit_conf=0.8"],
     "template": ["method=template"],
 }
+# variants that change only the ranking score or the post-processing: the per-frame outputs (boxes,
+# s_conf, v) are those of the base variant, so they are scored from its records, which is exact
+# (the memories never see the ranking score) and costs no model run.
+# name -> (base variant, per-frame score from a record, post-processing overrides)
+POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
+    "score_s_conf": ("eagle", "s_conf", []),
+    "score_verify": ("eagle", "verify", []),
+    "no_crop_exclusion": ("eagle", "scores", ["postprocess.crop_exclusion=-1"]),
+    "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
+}
 QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
@@ -78,6 +88,47 @@ def stage_ms_per_frame(out: Path) -> dict[str, float]:
     return {k: 1e3 * v / max(frames, 1) for k, v in totals.items()}
 
 
+def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
+    """Challenge predictions from the per-query records of `out`, ranking `score_key` with the
+    default post-processing changed by `overrides` (the runner's make_record steps)."""
+    import numpy as np
+
+    from eagle_cli.config import EagleConfig
+    from eagle_cli.model.postprocess import fill_window_boxes, select_response_window
+    from eagle_cli.model.runner import (
+        boxes_to_challenge_ints,
+        build_predictions,
+        crop_frame_of,
+        iter_query_specs,
+        record_path,
+    )
+    from eagle_cli.preprocess.cache import ClipCache
+
+    cfg = EagleConfig().with_overrides(overrides)
+    annotations = json.loads(ann.read_text())
+    sizes: dict[str, tuple[int, int]] = {}
+    tracks = {}
+    for spec in iter_query_specs(annotations):
+        rec = json.loads(record_path(out, spec).read_text())
+        frames = np.asarray(rec["frames"], dtype=np.int64)
+        scores = np.asarray([np.nan if v is None else v for v in rec[score_key]], dtype=np.float64)
+        boxes = np.asarray([[np.nan] * 4 if b is None else b for b in rec["boxes"]], dtype=np.float64)
+        lo, hi, peak, _, info = select_response_window(
+            frames, scores, cfg.postprocess, spec.query_frame, crop_frame_of(spec)
+        )
+        lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.postprocess.missing_box)
+        if spec.clip_uid not in sizes:
+            with ClipCache.open(cache, spec.clip_uid) as c:
+                sizes[spec.clip_uid] = (c.letterbox.src_w, c.letterbox.src_h)
+        ints = boxes_to_challenge_ints(win, *sizes[spec.clip_uid]) if hi >= lo else np.zeros((0, 4), np.int64)
+        bboxes = [
+            {"fno": int(frames[lo + k]), "x1": int(b[0]), "y1": int(b[1]), "x2": int(b[2]), "y2": int(b[3])}
+            for k, b in enumerate(ints)
+        ]
+        tracks[spec.key] = {"bboxes": bboxes, "score": float(peak) if hi >= lo else 0.0}
+    return build_predictions(annotations, tracks)
+
+
 def backbone_rows(quick: bool) -> list[dict]:
     """CPU ms per 448x448 frame of the weight-free backbone, one torch thread, batches of 1 and 8."""
     import time
@@ -110,9 +161,11 @@ def backbone_rows(quick: bool) -> list[dict]:
     return rows
 
 
-def run(quick: bool, keep: str | None = None, variants: list[str] | None = None) -> list[dict]:
+def run(
+    quick: bool, keep: str | None = None, variants: list[str] | None = None, workers: int = 1
+) -> list[dict]:
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import predict_vq2d
+    from eagle_cli.model.runner import iter_query_specs, predict_vq2d
     from eval.vq2d import evaluate_vq2d
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_predict_"))
@@ -121,9 +174,10 @@ def run(quick: bool, keep: str | None = None, variants: list[str] | None = None)
     try:
         ds = tmp / "synth" if (tmp / "synth" / "cache").is_dir() else make_dataset(tmp, quick)
         gt = json.loads((ds / "vq_val.json").read_text())
-        names = variants or (QUICK_VARIANTS if quick else list(VARIANTS))
+        default = QUICK_VARIANTS if quick else list(VARIANTS)
+        names = [v for v in variants if v in VARIANTS] if variants else default
         for name in names:
-            cfg = EagleConfig().with_overrides(VARIANTS[name])
+            cfg = EagleConfig().with_overrides([*VARIANTS[name], f"runner.workers={workers}"])
             out = tmp / "pred" / f"{name}.json"
             s = predict_vq2d(ds / "vq_val.json", ds / "cache", out, cfg, overwrite=True, show_progress=False)
             m = evaluate_vq2d(gt, json.loads(out.read_text())).metrics
@@ -148,6 +202,18 @@ def run(quick: bool, keep: str | None = None, variants: list[str] | None = None)
             )
             for stage, ms in sorted(stage_ms_per_frame(out).items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
+        for name, (base_name, key, overrides) in POST_VARIANTS.items():
+            out = tmp / "pred" / f"{base_name}.json"
+            if variants is not None and name not in variants and base_name not in variants:
+                continue
+            if not out.is_file():
+                continue
+            pred = rescore_records(ds / "vq_val.json", ds / "cache", out, key, overrides)
+            m = evaluate_vq2d(gt, pred).metrics
+            base = {"bench": BENCH, "variant": name, "queries": len(list(iter_query_specs(gt))),
+                    "from_records_of": base_name}
+            for k, unit in METRICS.items():
+                rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
     finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -158,9 +224,12 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--keep", default=None, help="work folder to keep (and reuse its synth set)")
-    ap.add_argument("--variants", nargs="*", default=None, choices=list(VARIANTS), help="subset to run")
+    ap.add_argument(
+        "--variants", nargs="*", default=None, choices=[*VARIANTS, *POST_VARIANTS], help="subset to run"
+    )
+    ap.add_argument("--workers", type=int, default=1, help="query processes per variant")
     args = ap.parse_args()
-    rows = run(args.quick, args.keep, args.variants)
+    rows = run(args.quick, args.keep, args.variants, args.workers)
     for r in rows:
         print(f"{r['metric']:<48s} {r['value']:>10.3f} {r['unit']}")
     return 0

@@ -40,7 +40,9 @@ class BackboneConfig(_Section):
     )
     device: str = Field("cpu", description="torch device: cpu or cuda (runtime only, not in the config hash)")
     image_size: int = Field(448, description="input side the ViT sees (448 -> 32x32 tokens at stride 14)")
-    fhog_cell: int = Field(8, description="FHOG cell size in pixels (8 -> 56x56 cells at 448)")
+    fhog_cell: int = Field(
+        4, description="FHOG cell side in pixels (4: 112x112 cells at 448; 8 costs half, misses small items)"
+    )
     fhog_bins: int = Field(9, description="contrast-insensitive orientations (18 sensitive = 2x)")
     fhog_truncation: float = Field(0.2, description="clip of the normalised histogram (Felzenszwalb: 0.2)")
     fhog_color: bool = Field(True, description="append per-cell Lab means and 8 soft colour-name channels")
@@ -74,6 +76,11 @@ class AMMConfig(_Section):
     reg_delta: float = Field(1e-2, description="delta, ridge weight on sigma")
     capacity: int = Field(50, description="O_MAX")
     admit_conf: float = Field(0.6, description="s_conf admission threshold")
+    admit_verify: float = Field(
+        0.0,
+        description="and the verification v >= this (fusion.score verify/geometric; 0 = off): the "
+        "weight-free s_conf alone admits absent frames",
+    )
     query_permanent: bool = Field(True, description="False = ablation 'Q0 -> phi' (query replaceable FIFO)")
     use_modulator: bool = Field(True, description="False = ablation 'w/o P' (binary mask label)")
     use_reweighting: bool = Field(True, description="False = ablation 'w/o W' (W = 1)")
@@ -144,6 +151,16 @@ class FusionConfig(_Section):
         0.0, description="s_conf x min(1, factor x expected area / thresholded area): a map answering far "
         "beyond the expected size scores low (0 = off)"
     )
+    score: Literal["geometric", "verify", "s_conf"] = Field(
+        "geometric",
+        description="per-frame score the post-processing ranks: 'verify' = NCC check of the detection "
+        "against the query crop (model/verify.py), 's_conf' = the mask confidence (paper; meant for a "
+        "trained decoder), 'geometric' = sqrt(s_conf x verify)",
+    )
+    verify_scales: tuple[float, ...] = Field(
+        (0.8, 1.0, 1.25), description="template sizes tried by the check, relative to the detection's size"
+    )
+    verify_search: float = Field(0.5, description="check searches the box grown by this x its size per side")
     checkpoint: str | None = Field(
         None, description="trained P/W/kappa/decoder state dict (torch .pt); None = weight-free defaults"
     )
@@ -174,6 +191,11 @@ class PostprocessConfig(_Section):
     )
     peak_ratio: float = Field(0.8, description="keep peaks above ratio * max")
     window_ratio: float = Field(0.7, description="grow the window while score >= ratio * peak")
+    crop_exclusion: int = Field(
+        10,
+        description="frames within this distance of the visual-crop frame do not set the max of the "
+        "peak_ratio rule (the crop's own occurrence matches trivially); they stay candidates (-1 = off)",
+    )
     missing_box: Literal["nearest", "shrink"] = Field(
         "nearest",
         description="window frames without a box: copy the nearest valid box ('nearest') or shrink the "

@@ -138,3 +138,30 @@ def test_fill_shrink():
 def test_fill_empty_window_without_boxes():
     s, e, out = fill_window_boxes(np.array([NAN, NAN], float), 0, 1, 0, "nearest")
     assert e < s and out.shape == (0, 4)
+
+
+def test_crop_occurrence_does_not_set_the_peak_bar():
+    # the crop's own occurrence (frames 1-2, crop_frame 1) scores 1.0; the true last occurrence 0.7.
+    # Without the crop frame: bar 0.8 * 1.0 drops 0.7 and the window is the crop's [1, 2].
+    # With crop_frame=1 and exclusion 2: frames 0-3 do not set the max; max elsewhere 0.7 -> bar
+    # 0.56; peaks 2 (1.0) and 6 (0.7) survive; the most recent is 6; window bar 0.49 -> [5, 7].
+    x = [0.1, 1.0, 1.0, 0.1, 0.1, 0.5, 0.7, 0.6, 0.1, 0.1]
+    cfg = PostprocessConfig(median_window=1, crop_exclusion=2)
+    frames = np.arange(len(x))
+    lo, hi, peak, _, info = select_response_window(frames, np.asarray(x), cfg, len(x))
+    assert (lo, hi, peak) == (1, 2, 1.0)
+    lo, hi, peak, _, info = select_response_window(frames, np.asarray(x), cfg, len(x), crop_frame=1)
+    assert info["peak_reference"] == 0.7 and info["surviving_peaks"] == [2, 6]
+    assert (lo, hi, peak) == (5, 7, 0.7)
+    # -1 switches the rule off; a crop frame after the query frame excludes nothing in the window
+    off = PostprocessConfig(median_window=1, crop_exclusion=-1)
+    assert select_response_window(frames, np.asarray(x), off, len(x), crop_frame=1)[:3] == (1, 2, 1.0)
+    assert select_response_window(frames, np.asarray(x), cfg, len(x), crop_frame=40)[:3] == (1, 2, 1.0)
+
+
+def test_crop_exclusion_covering_every_frame_falls_back_to_the_global_max():
+    # every processed frame is within 5 of the crop: the rule has nothing to compare with
+    x = np.array([0.2, 1.0, 0.3, 0.75, 0.2])
+    cfg = PostprocessConfig(median_window=1, crop_exclusion=5)
+    lo, hi, peak, _, info = select_response_window(np.arange(5), x, cfg, 5, crop_frame=2)
+    assert info["peak_reference"] == 1.0 and (lo, hi, peak) == (1, 1, 1.0)

@@ -62,13 +62,15 @@ class LocalizationResult:
     """Per processed frame outputs of a localizer; arrays share the first dimension n."""
 
     frames: np.ndarray  # (n,) int64 ascending frame numbers
-    scores: np.ndarray  # (n,) float64 per-frame score in [0, 1] (EAGLE: s_conf)
+    scores: np.ndarray  # (n,) float64 per-frame ranking score in [0, 1] (EAGLE: cfg.fusion.score)
     boxes: np.ndarray  # (n, 4) float64 xyxy letterboxed; NaN rows where nothing was found
     centers: np.ndarray  # (n, 2) float64 mask centroid (x, y) letterboxed; NaN where none
     p_av: np.ndarray  # (n,) float64
     p_lambda: np.ndarray  # (n,) float64
     p_max: np.ndarray  # (n,) float64
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    s_conf: np.ndarray | None = None  # (n,) EAGLE's mask confidence (None: the localizer has none)
+    verify: np.ndarray | None = None  # (n,) verification score v (NaN where not computed)
 
 
 ProgressFn = Callable[[int], None]  # called with the number of frames just processed

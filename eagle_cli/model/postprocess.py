@@ -6,7 +6,10 @@ Rule (all ratios in `PostprocessConfig`):
 2. local maxima: maximal runs of equal values whose neighbours on both sides (where they exist) are
    lower; a run touching the end of the curve counts (a curve rising to the query frame peaks there);
    a plateau's position is its most recent frame;
-3. keep peaks strictly above `peak_ratio` (0.8) x the highest smoothed value;
+3. keep peaks strictly above `peak_ratio` (0.8) x the highest smoothed value; with the visual-crop
+   frame given, that maximum is taken over the frames more than `crop_exclusion` frames from it
+   (over all frames when there are none): the crop's own occurrence matches the query trivially and
+   would otherwise set a bar the true last occurrence cannot reach. Frames near the crop stay peaks;
 4. take the most recent surviving peak;
 5. grow a window backwards and forwards from it while the smoothed score stays >= `window_ratio` (0.7)
    x that peak, never past a gap in the frame numbers and never at or past `query_frame`;
@@ -61,11 +64,16 @@ def local_maxima(x: np.ndarray) -> np.ndarray:
 
 
 def select_response_window(
-    frames: np.ndarray, scores: np.ndarray, cfg: PostprocessConfig, query_frame: int
+    frames: np.ndarray,
+    scores: np.ndarray,
+    cfg: PostprocessConfig,
+    query_frame: int,
+    crop_frame: int | None = None,
 ) -> tuple[int, int, float, np.ndarray, dict[str, Any]]:
     """Choose the response window among the processed frames.
 
-    frames: (n,) int ascending frame numbers; scores: (n,) raw per-frame scores.
+    frames: (n,) int ascending frame numbers; scores: (n,) raw per-frame scores; crop_frame: the
+    visual crop's frame number (None: no crop exclusion).
     Returns (start_idx, end_idx, peak_score, smoothed, info): inclusive indexes into the processed
     arrays (end_idx = start_idx - 1 = -1 for an empty window), the query score, the (n,) smoothed curve
     (NaN for frames >= query_frame, which are ignored: the window never reaches the query frame) and
@@ -93,8 +101,15 @@ def select_response_window(
         info["fallback"] = "single_frame"
     elif np.all(s == top):
         info["fallback"] = "flat"
+    ref = top
+    if crop_frame is not None and cfg.crop_exclusion >= 0:
+        far = np.abs(frames[:n] - int(crop_frame)) > cfg.crop_exclusion
+        if far.any():
+            ref = min(top, float(s[far].max()))
+    info["peak_reference"] = ref
     peaks = local_maxima(s)
-    surviving = peaks[s[peaks] > cfg.peak_ratio * top]
+    # the global maximum is a peak and top >= ref, so at least one peak survives
+    surviving = peaks[s[peaks] > cfg.peak_ratio * ref]
     info["peaks"] = peaks.tolist()
     info["surviving_peaks"] = surviving.tolist()
     p = int(surviving.max())  # frames ascend, so the largest index is the most recent

@@ -154,6 +154,12 @@ def build_query(spec: QuerySpec, cache: Any, source: str) -> QueryInput:
     )
 
 
+def crop_frame_of(spec: QuerySpec) -> int | None:
+    """The visual crop's frame number (None when the annotation lacks it)."""
+    fno = spec.visual_crop.get("frame_number")
+    return None if fno is None else int(fno)
+
+
 def _clip_boxes(boxes: np.ndarray, w: int, h: int) -> np.ndarray:
     out = boxes.copy()
     out[:, [0, 2]] = np.clip(out[:, [0, 2]], 0, w)
@@ -201,9 +207,14 @@ def make_record(
         np.asarray(res.centers, dtype=np.float64).reshape(-1, 2)[order], lb
     )
     p_stats = {k: np.asarray(getattr(res, k), dtype=np.float64)[order] for k in ("p_av", "p_lambda", "p_max")}
+    extra = {
+        k: [None if not np.isfinite(v) else float(v) for v in np.asarray(getattr(res, k), np.float64)[order]]
+        for k in ("s_conf", "verify")
+        if getattr(res, k, None) is not None
+    }
     t0 = time.process_time()
     lo, hi, peak, smoothed, info = select_response_window(
-        frames, scores, cfg.postprocess, spec.query_frame
+        frames, scores, cfg.postprocess, spec.query_frame, crop_frame_of(spec)
     )
     lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.postprocess.missing_box)
     if hi < lo:
@@ -232,6 +243,7 @@ def make_record(
         "boxes": _nullable(boxes),
         "mask_center": _nullable(centres),
         **{k: [float(v) for v in arr] for k, arr in p_stats.items()},
+        **extra,
         "response_track": {"bboxes": bboxes, "score": float(peak)},
         "postprocess": {
             "fallback": info["fallback"],

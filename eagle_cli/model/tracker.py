@@ -47,6 +47,7 @@ from eagle_cli.model.fusion import (
 from eagle_cli.model.glm import LocalisationModel, target_size_cells
 from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
 from eagle_cli.model.memory import admits, mask_bbox
+from eagle_cli.model.verify import crop_patch, verify_detection
 
 MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
 
@@ -81,6 +82,7 @@ class TrackerState:
     updates: int = 0
     reverts: int = 0
     query_wh: np.ndarray | None = None  # (2,) query mask box width, height (letterboxed pixels)
+    query_patch: np.ndarray | None = None  # (h, w, 3) float32 crop-box pixels of the crop frame
 
 
 class EagleLocalizer:
@@ -204,7 +206,20 @@ class EagleLocalizer:
         window: deque = deque(maxlen=max(1, cfg.schedule.revert_window))
         self.state = TrackerState(amm, glm, feat_scale, feat_mean, feat_std, valid, window)
         self.state.query_wh = np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float64)
+        self.state.query_patch = crop_patch(query.crop_frame, query.crop_box)
         return self.state
+
+    def frame_score(self, frame: np.ndarray, out: FrameOutput) -> tuple[float, float]:
+        """(ranking score, verification v) of one frame's output, per `cfg.fusion.score`
+        (v is NaN when the score does not use it)."""
+        fc = self.cfg.fusion
+        if fc.score == "s_conf":
+            return out.s_conf, float("nan")
+        assert self.state is not None and self.state.query_patch is not None
+        v = verify_detection(frame, out.box, self.state.query_patch, fc.verify_scales, fc.verify_search)
+        if fc.score == "verify":
+            return v, v
+        return float(np.sqrt(max(out.s_conf, 0.0) * v)), v
 
     # -- track one frame ---------------------------------------------------------------------
     @torch.no_grad()
@@ -274,8 +289,11 @@ class EagleLocalizer:
 
     # -- online memory update ----------------------------------------------------------------
     @torch.no_grad()
-    def update_memory(self, feat: torch.Tensor, out: FrameOutput, frame: int, blurred: bool) -> bool:
-        """Apply the online schedule after one processed frame; True when the memories were updated."""
+    def update_memory(
+        self, feat: torch.Tensor, out: FrameOutput, frame: int, blurred: bool, verify: float = float("nan")
+    ) -> bool:
+        """Apply the online schedule after one processed frame; True when the memories were updated.
+        `verify`: the frame's verification score (NaN = not computed; then `amm.admit_verify` is ignored)."""
         st = self.state
         assert st is not None
         sch = self.cfg.schedule
@@ -295,6 +313,8 @@ class EagleLocalizer:
         if st.halted or not is_update_frame(k, sch.dense_frames, sch.sparse_every):
             return False
         if not admits(out.s_conf, blurred, self.cfg.amm.admit_conf) or not np.isfinite(out.box).all():
+            return False
+        if np.isfinite(verify) and verify < self.cfg.amm.admit_verify:
             return False
         mask = out.mask.astype(np.float32)
         stride = self.backbone.stride
@@ -327,7 +347,7 @@ class EagleLocalizer:
         n = len(order)
         boxes = np.full((n, 4), np.nan)
         centers = np.full((n, 2), np.nan)
-        scores, p_av, p_lam, p_max = (np.zeros(n) for _ in range(4))
+        scores, s_conf, verify, p_av, p_lam, p_max = (np.zeros(n) for _ in range(6))
         blur = np.asarray(query.frames.blur_flags, bool)
         bs = max(1, cfg.schedule.batch_frames)
         for start in range(0, n, bs):
@@ -344,9 +364,13 @@ class EagleLocalizer:
                 out, peak = self.track(feats[j : j + 1], timings)
                 st.glm.record(peak)
                 boxes[i], centers[i] = out.box, out.center
-                scores[i], p_av[i], p_lam[i], p_max[i] = out.s_conf, out.p_av, out.p_lambda, out.p_max
+                tv = time.process_time()
+                scores[i], verify[i] = self.frame_score(imgs[j], out)
+                timings["verify"] = timings.get("verify", 0.0) + time.process_time() - tv
+                s_conf[i], p_av[i], p_lam[i], p_max[i] = out.s_conf, out.p_av, out.p_lambda, out.p_max
                 t3 = time.process_time()
-                self.update_memory(feats[j : j + 1], out, fno, bool(blur[fno]) if fno < blur.size else False)
+                blurred = bool(blur[fno]) if fno < blur.size else False
+                self.update_memory(feats[j : j + 1], out, fno, blurred, float(verify[i]))
                 timings["update"] = timings.get("update", 0.0) + time.process_time() - t3
             if progress is not None:
                 progress(len(idx))
@@ -366,4 +390,6 @@ class EagleLocalizer:
             p_lambda=p_lam[sort],
             p_max=p_max[sort],
             timings=timings,
+            s_conf=s_conf[sort],
+            verify=verify[sort],
         )
