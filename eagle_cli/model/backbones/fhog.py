@@ -100,7 +100,9 @@ class FHOGBackbone:
         for plane in cv2.split(img):
             gx = cv2.Sobel(plane, cv2.CV_32F, 1, 0, ksize=1, borderType=cv2.BORDER_REPLICATE)
             gy = cv2.Sobel(plane, cv2.CV_32F, 0, 1, ksize=1, borderType=cv2.BORDER_REPLICATE)
-            m2 = cv2.magnitude(gx, gy)
+            # numpy, not cv2.magnitude: with torch loaded, cv2.magnitude gave last-bit different
+            # results from run to run on the same frame, and the thresholds downstream amplify that
+            m2 = np.sqrt(gx * gx + gy * gy)
             if best is None:
                 best = [gx, gy, m2]
             else:
