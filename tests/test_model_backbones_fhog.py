@@ -21,11 +21,13 @@ def _ramp(theta_deg: float, size: int = 64) -> np.ndarray:
     return np.repeat(v[..., None], 3, axis=2).astype(np.float32)
 
 
-def test_build_and_shape():
-    bb = build_backbone(BackboneConfig())
-    assert (bb.name, bb.stride, bb.channels) == ("fhog", 8, 42)
+@pytest.mark.parametrize(("cell", "grid"), [(None, 112), (8, 56)])
+def test_build_and_shape(cell, grid):
+    cfg = BackboneConfig() if cell is None else BackboneConfig(fhog_cell=cell)
+    bb = build_backbone(cfg)
+    assert (bb.name, bb.stride, bb.channels) == ("fhog", 448 // grid, 42)
     out = bb(torch.rand(2, 3, 448, 448))
-    assert out.shape == (2, 42, 56, 56)
+    assert out.shape == (2, 42, grid, grid)
     assert out.dtype == torch.float32
 
 
@@ -64,12 +66,13 @@ def _brute_force_cells(img: np.ndarray, cell: int, nbins: int) -> np.ndarray:
     return hist
 
 
-def test_splatting_matches_brute_force():
+@pytest.mark.parametrize("cell", [4, 8])
+def test_splatting_matches_brute_force(cell):
     rng = np.random.default_rng(0)
     img = rng.random((24, 32, 3)).astype(np.float32)
-    bb = FHOGBackbone(BackboneConfig())
+    bb = FHOGBackbone(BackboneConfig(fhog_cell=cell))
     fast = bb._orientation_cells(img)
-    slow = _brute_force_cells(img, 8, 9)
+    slow = _brute_force_cells(img, cell, 9)
     # the brute force differs only where a pixel's angle sits within float error of a bin boundary
     close = np.isclose(fast, slow, rtol=1e-4, atol=1e-4)
     assert close.mean() > 0.99
