@@ -6,7 +6,9 @@
    GLM static snapshots + DCF c (N_init iterations), calibration levels.
 2. track: the search window [0, query_frame) in `cfg.schedule.scan` order (backward default);
    each frame: features (whole letterboxed frame, no motion prior) -> A_sigma(F) and the GLM
-   score map (scale pyramid) -> fusion -> mask -> box, s_conf, P statistics.
+   score map (scale pyramid) -> fusion -> mask -> box, s_conf, P statistics, and the ranking score
+   the post-processing uses (`cfg.fusion.score`: s_conf, the verification v of `verify.py`, or
+   sqrt(s_conf x v), the default).
 3. update_memory (online schedule): on update frames (every processed frame for the first
    `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), sharp (not
    blur-flagged) result is admitted to both banks and both learners take N_update iterations.
