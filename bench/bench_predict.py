@@ -90,18 +90,11 @@ def stage_ms_per_frame(out: Path) -> dict[str, float]:
 
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
     """Challenge predictions from the per-query records of `out`, ranking `score_key` with the
-    default post-processing changed by `overrides` (the runner's make_record steps)."""
+    default post-processing changed by `overrides` (the runner's own response_track step)."""
     import numpy as np
 
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.postprocess import fill_window_boxes, select_response_window
-    from eagle_cli.model.runner import (
-        boxes_to_challenge_ints,
-        build_predictions,
-        crop_frame_of,
-        iter_query_specs,
-        record_path,
-    )
+    from eagle_cli.model.runner import build_predictions, iter_query_specs, record_path, response_track
     from eagle_cli.preprocess.cache import ClipCache
 
     cfg = EagleConfig().with_overrides(overrides)
@@ -113,19 +106,11 @@ def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides
         frames = np.asarray(rec["frames"], dtype=np.int64)
         scores = np.asarray([np.nan if v is None else v for v in rec[score_key]], dtype=np.float64)
         boxes = np.asarray([[np.nan] * 4 if b is None else b for b in rec["boxes"]], dtype=np.float64)
-        lo, hi, peak, _, info = select_response_window(
-            frames, scores, cfg.postprocess, spec.query_frame, crop_frame_of(spec)
-        )
-        lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.postprocess.missing_box)
         if spec.clip_uid not in sizes:
             with ClipCache.open(cache, spec.clip_uid) as c:
                 sizes[spec.clip_uid] = (c.letterbox.src_w, c.letterbox.src_h)
-        ints = boxes_to_challenge_ints(win, *sizes[spec.clip_uid]) if hi >= lo else np.zeros((0, 4), np.int64)
-        bboxes = [
-            {"fno": int(frames[lo + k]), "x1": int(b[0]), "y1": int(b[1]), "x2": int(b[2]), "y2": int(b[3])}
-            for k, b in enumerate(ints)
-        ]
-        tracks[spec.key] = {"bboxes": bboxes, "score": float(peak) if hi >= lo else 0.0}
+        w, h = sizes[spec.clip_uid]
+        tracks[spec.key] = response_track(frames, scores, boxes, cfg.postprocess, spec, w, h)[0]
     return build_predictions(annotations, tracks)
 
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from eagle_cli.config import EagleConfig
+from eagle_cli.config import EagleConfig, PostprocessConfig
 from eagle_cli.errors import InputError, Problem
 from eagle_cli.geometry.letterbox import (
     Letterbox,
@@ -181,6 +181,35 @@ def _nullable(rows: np.ndarray) -> list[list[float] | None]:
     return [None if not np.all(np.isfinite(r)) else [float(v) for v in r] for r in rows]
 
 
+def response_track(
+    frames: np.ndarray,
+    scores: np.ndarray,
+    boxes: np.ndarray,
+    cfg: PostprocessConfig,
+    spec: QuerySpec,
+    w: int,
+    h: int,
+) -> tuple[dict[str, Any], np.ndarray, dict[str, Any]]:
+    """Per-frame curves -> the challenge response track {bboxes, score} (post-processing, box filling,
+    int boxes at original resolution w x h), the smoothed curve and the post-processing info
+    (with `window_idx` = [lo, hi], the final inclusive window; hi < lo when empty).
+
+    frames (n,) ascending, scores (n,), boxes (n, 4) xyxy original pixels with NaN rows."""
+    lo, hi, peak, smoothed, info = select_response_window(
+        frames, scores, cfg, spec.query_frame, crop_frame_of(spec)
+    )
+    lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.missing_box)
+    if hi < lo:
+        peak = 0.0  # nothing to show: an empty track must not rank high
+    ints = boxes_to_challenge_ints(win, w, h) if hi >= lo else np.zeros((0, 4), np.int64)
+    bboxes = [
+        {"fno": int(frames[lo + k]), "x1": int(b[0]), "y1": int(b[1]), "x2": int(b[2]), "y2": int(b[3])}
+        for k, b in enumerate(ints)
+    ]
+    info["window_idx"] = [int(lo), int(hi)]
+    return {"bboxes": bboxes, "score": float(peak)}, smoothed, info
+
+
 def make_record(
     spec: QuerySpec,
     res: LocalizationResult,
@@ -213,17 +242,8 @@ def make_record(
         if getattr(res, k, None) is not None
     }
     t0 = time.process_time()
-    lo, hi, peak, smoothed, info = select_response_window(
-        frames, scores, cfg.postprocess, spec.query_frame, crop_frame_of(spec)
-    )
-    lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.postprocess.missing_box)
-    if hi < lo:
-        peak = 0.0  # nothing to show: an empty track must not rank high
-    ints = boxes_to_challenge_ints(win, w, h) if hi >= lo else np.zeros((0, 4), np.int64)
-    bboxes = [
-        {"fno": int(frames[lo + k]), "x1": int(b[0]), "y1": int(b[1]), "x2": int(b[2]), "y2": int(b[3])}
-        for k, b in enumerate(ints)
-    ]
+    track, smoothed, info = response_track(frames, scores, boxes, cfg.postprocess, spec, w, h)
+    lo, hi = info["window_idx"]
     timings = {
         **{k: float(v) for k, v in res.timings.items()},
         **timings,
@@ -244,7 +264,7 @@ def make_record(
         "mask_center": _nullable(centres),
         **{k: [float(v) for v in arr] for k, arr in p_stats.items()},
         **extra,
-        "response_track": {"bboxes": bboxes, "score": float(peak)},
+        "response_track": track,
         "postprocess": {
             "fallback": info["fallback"],
             "peak_idx": info["peak_idx"],

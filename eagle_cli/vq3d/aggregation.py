@@ -110,6 +110,21 @@ def _stats(obs: ViewObservation, track_score: float) -> tuple[float, float, floa
     )
 
 
+def _unlifted(reason: str, base: dict, support: int = 0) -> LiftedView:
+    """A view that could not be lifted (no point, zero weight), with the reason."""
+    return LiftedView(
+        depth=float("nan"),
+        offset=0.0,
+        tau=float("nan"),
+        support=support,
+        point_world=None,
+        g_conf=0.0,
+        valid=False,
+        reason=reason,
+        **base,
+    )
+
+
 def lift_view(
     geom: ClipGeometry, obs: ViewObservation, cfg: VQ3DConfig, track_score: float = 1.0
 ) -> LiftedView:
@@ -119,30 +134,10 @@ def lift_view(
     uv = [float(obs.uv[0]), float(obs.uv[1])]
     base = dict(frame=int(obs.frame), uv=uv, s_conf=s_conf)
     if not geom.is_valid(obs.frame):
-        return LiftedView(
-            depth=float("nan"),
-            offset=0.0,
-            tau=float("nan"),
-            support=0,
-            point_world=None,
-            g_conf=0.0,
-            valid=False,
-            reason="no valid pose",
-            **base,
-        )
+        return _unlifted("no valid pose", base)
     w, h = geom.image_size
     if not (0 <= uv[0] <= w and 0 <= uv[1] <= h):
-        return LiftedView(
-            depth=float("nan"),
-            offset=0.0,
-            tau=float("nan"),
-            support=0,
-            point_world=None,
-            g_conf=0.0,
-            valid=False,
-            reason="lift pixel outside the image",
-            **base,
-        )
+        return _unlifted("lift pixel outside the image", base)
     K = geom.K[obs.frame]
     # angular size of the object: metric size seen in the box / depth (mean of width and height)
     ang = (
@@ -152,17 +147,7 @@ def lift_view(
     )
     ds = geom.depth.sample(obs.frame, np.asarray(uv), obs.box, cfg.depth_mode, cfg.patch_fraction, ang)
     if not (np.isfinite(ds.depth) and ds.depth > 0):
-        return LiftedView(
-            depth=float("nan"),
-            offset=0.0,
-            tau=float("nan"),
-            support=ds.support,
-            point_world=None,
-            g_conf=0.0,
-            valid=False,
-            reason="no depth",
-            **base,
-        )
+        return _unlifted("no depth", base, ds.support)
     z = ds.depth * geom.depth_scale
     offset = float(cfg.center_offset * ang * z) if cfg.center_offset > 0 else 0.0
     p_cam = unproject_pixels(uv[0], uv[1], z, K)
