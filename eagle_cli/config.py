@@ -119,7 +119,9 @@ class GLMConfig(_Section):
         2.0, description="largest feature resampling factor (caps the cost for small targets)"
     )
     sample_cells: int = Field(
-        20, description="side (canonical cells) of a GLM snapshot window around the target (5 target sides)"
+        60,
+        description="side (canonical cells) of a GLM snapshot window around the target (15 target sides, "
+        "cut to the frame): the hinge term learns from the whole frame's background",
     )
     centre_weight: float = Field(
         3.0, description="sw_G inside the target box scaled by snapshot_scale (1 elsewhere)"

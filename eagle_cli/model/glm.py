@@ -125,16 +125,18 @@ class LocalisationModel:
             return None
         size = target_size_cells(box, self.stride)
         full, fy, fx = resample_features(feat_map[None], self.factor_for(size))
-        # window of sample_cells x sample_cells canonical cells around the target, zero padded
+        # the window of sample_cells x sample_cells canonical cells around the target, cut to the
+        # frame: beyond it the features are zero, so h = 0 there and those cells add only a
+        # constant to the loss (no gradient), and leaving them out saves most of the update cost
         n = int(self.cfg.sample_cells)
         cx_full, cy_full = centre[0] / self.stride * fx, centre[1] / self.stride * fy
-        x0, y0 = int(round(cx_full - n / 2)), int(round(cy_full - n / 2))
-        feat = torch.zeros(full.shape[1], n, n, dtype=full.dtype)
         hf, wf = full.shape[-2:]
-        sx0, sy0, sx1, sy1 = max(0, x0), max(0, y0), min(wf, x0 + n), min(hf, y0 + n)
-        if sx1 > sx0 and sy1 > sy0:
-            feat[:, sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = full[0, :, sy0:sy1, sx0:sx1]
-        h, w = n, n
+        x0, y0 = int(round(cx_full - n / 2)), int(round(cy_full - n / 2))
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(wf, x0 + n), min(hf, y0 + n)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        feat = full[0, :, y0:y1, x0:x1].contiguous()
+        h, w = y1 - y0, x1 - x0
         ho, wo = h + 2 * self.p - self.k + 1, w + 2 * self.p - self.k + 1
         ys = output_grid_coords(ho, self.k, self.p)[:, None]
         xs = output_grid_coords(wo, self.k, self.p)[None, :]
@@ -142,10 +144,7 @@ class LocalisationModel:
         sigma = self.cfg.label_sigma_factor * self.cfg.target_cells
         g = np.exp(-((xs - cx) ** 2 + (ys - cy) ** 2) / (2 * sigma**2))
         s_full = cv2.resize(mask.astype(np.float32), (wf, hf), interpolation=cv2.INTER_AREA)
-        s_cells = np.zeros((n, n), np.float32)
-        if sx1 > sx0 and sy1 > sy0:
-            s_cells[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = s_full[sy0:sy1, sx0:sx1]
-        s = cells_to_output_grid(s_cells, (ho, wo), self.k, self.p)
+        s = cells_to_output_grid(s_full[y0:y1, x0:x1], (ho, wo), self.k, self.p)
         half_w = 0.5 * self.cfg.snapshot_scale * (box[2] - box[0]) / self.stride * fx
         half_h = 0.5 * self.cfg.snapshot_scale * (box[3] - box[1]) / self.stride * fy
         inside = (np.abs(xs - cx) <= half_w) & (np.abs(ys - cy) <= half_h)
@@ -192,8 +191,7 @@ class LocalisationModel:
     def _calibrate(self) -> None:
         """Reference level: median peak of the current filter over the query snapshot and its copies."""
         assert self.c is not None
-        feats = torch.stack([q.feat for q in self._query])
-        peaks = apply_filter(feats, self.c, self.p).flatten(1).max(dim=1).values
+        peaks = torch.stack([apply_filter(q.feat[None], self.c, self.p).max() for q in self._query])
         self.h_ref = max(1e-3, float(peaks.median()))
 
     def record(self, calibrated_peak: float) -> None:
