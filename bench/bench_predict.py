@@ -88,6 +88,42 @@ def stage_ms_per_frame(out: Path) -> dict[str, float]:
     return {k: 1e3 * v / max(frames, 1) for k, v in totals.items()}
 
 
+def box_iou_xyxy(a: list[float], b: list[float]) -> float:
+    """IoU of two (x1, y1, x2, y2) boxes; 0 when the union is empty."""
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - iw * ih
+    return iw * ih / union if union > 0 else 0.0
+
+
+def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
+    """Fraction of ground-truth response-track frames (pooled over queries) whose per-frame box in
+    the records of `out` has IoU >= threshold with the GT box: how well the model localises the object
+    in the frames that show it, before the temporal post-processing picks a window."""
+    from eagle_cli.model.runner import iter_query_specs, record_path
+
+    annotations = json.loads(ann.read_text())
+    hits = total = 0
+    paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
+    for video in annotations["videos"]:
+        for clip in video["clips"]:
+            for ai, a in enumerate(clip["annotations"]):
+                for qid, qs in a["query_sets"].items():
+                    key = f"{clip['clip_uid']}/{ai}_{qid}"
+                    if key not in paths:
+                        continue
+                    rec = json.loads(paths[key].read_text())
+                    boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
+                    for r in qs["response_track"]:
+                        if r["frame_number"] not in boxes:
+                            continue  # at or after the query frame: never searched
+                        total += 1
+                        box = boxes[r["frame_number"]]
+                        gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
+                        hits += box is not None and box_iou_xyxy(box, gt) >= threshold
+    return hits / total if total else float("nan")
+
+
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
     """Challenge predictions from the per-query records of `out`, ranking `score_key` with the
     default post-processing changed by `overrides` (the runner's own response_track step)."""
@@ -185,6 +221,8 @@ def run(
                     "unit": "frames/s",
                 }
             )
+            hit = frame_hit_rate(ds / "vq_val.json", out)
+            rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
             for stage, ms in sorted(stage_ms_per_frame(out).items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
         for name, (base_name, key, overrides) in POST_VARIANTS.items():

@@ -126,8 +126,9 @@ class LocalisationModel:
         size = target_size_cells(box, self.stride)
         full, fy, fx = resample_features(feat_map[None], self.factor_for(size))
         # the window of sample_cells x sample_cells canonical cells around the target, cut to the
-        # frame: beyond it the features are zero, so h = 0 there and those cells add only a
-        # constant to the loss (no gradient), and leaving them out saves most of the update cost
+        # frame: beyond it the features are zero, so h = 0 there (but for filter windows overlapping
+        # the frame edge by one cell) and those cells add only a constant to the loss; leaving them
+        # out saves most of the update cost
         n = int(self.cfg.sample_cells)
         cx_full, cy_full = centre[0] / self.stride * fx, centre[1] / self.stride * fy
         hf, wf = full.shape[-2:]
