@@ -125,6 +125,30 @@ def test_ablation_last_and_resume(synth: Path, tmp_path: Path) -> None:
     assert json.loads((tmp_path / "last.json.details.json").read_text())["queries"] == det["queries"]
 
 
+def test_changed_2d_predictions_are_not_served_from_old_parts(synth: Path, tmp_path: Path) -> None:
+    d = tmp_path / "inputs"
+    d.mkdir()
+    for name in ("vq3d_val.json", "mapping_vq2d_to_vq3d_queries_annotations_val.json", "vq_val.json"):
+        (d / name).write_text((synth / name).read_text())
+    (d / "geometry").symlink_to(synth / "geometry")
+    pred = json.loads((synth / "pred2d.json").read_text())
+    (d / "pred2d.json").write_text(json.dumps(pred))
+    out = tmp_path / "r.json"
+    assert run_cli(_args(d, out)) == 0
+    first = json.loads(out.read_text())
+    # same path, new contents: every 2D track emptied, so no query can be lifted any more
+    for r in pred["results"]["videos"]:
+        for c in r["clips"]:
+            for p in c["predictions"]:
+                for q in p["query_sets"].values():
+                    q["bboxes"] = []
+    (d / "pred2d.json").write_text(json.dumps(pred))
+    assert run_cli(_args(d, out, "--overwrite")) == 0
+    second = json.loads(out.read_text())
+    assert evaluate_vq3d(first).metrics["success"] > 0.0  # GT 2D tracks lift to the right places
+    assert evaluate_vq3d(second).metrics["success"] == 0.0
+
+
 def test_bad_inputs_give_clear_errors(synth: Path, tmp_path: Path, capsys) -> None:
     assert (
         run_cli(

@@ -368,7 +368,10 @@ def run_vq3d(job: VQ3DJob) -> dict:
     for t in tasks:
         by_clip.setdefault(t.clip_uid, []).append(t)
     ref_dir = job.poses_dir or job.geometry_dir
-    h = config_hash(cfg, job.geometry, {"align": align, "inputs": [str(Path(p).resolve()) for p in srcs]})
+    # the inputs' contents, not only their paths: a rerun on changed 2D predictions at the same path
+    # must not reuse parts computed from the old ones
+    inputs = [[str(Path(p).resolve()), hashlib.sha256(Path(p).read_bytes()).hexdigest()] for p in srcs]
+    h = config_hash(cfg, job.geometry, {"align": align, "inputs": inputs})
     parts_dir = Path(str(job.out) + ".parts")
     details: list[dict] = []
     clip_info: dict[str, dict] = {}
