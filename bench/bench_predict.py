@@ -41,11 +41,12 @@ VARIANTS: dict[str, list[str]] = {
     "s_conf_0.2": ["amm.admit_conf=0.2"],
     "s_conf_0.4": ["amm.admit_conf=0.4"],
     "s_conf_0.8": ["amm.admit_conf=0.8"],
+    "single_candidate": ["fusion.candidates=1"],
     "template": ["method=template"],
 }
-# variants that change only the ranking score or the post-processing: the per-frame outputs (boxes,
-# s_conf, v) are those of the base variant, so they are scored from its records, which is exact
-# (the memories never see the ranking score) and costs no model run.
+# variants that change only the temporal ranking or the post-processing of the base variant's per-frame
+# detections (boxes, s_conf, v; the candidate each frame keeps and what the memories learn are the base
+# run's, chosen by its default score), so they are scored from its records at no model run.
 # name -> (base variant, per-frame score from a record, post-processing overrides)
 POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "score_s_conf": ("eagle", "s_conf", []),

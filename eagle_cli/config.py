@@ -129,6 +129,10 @@ class GLMConfig(_Section):
     response_floor: float = Field(
         0.4, description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1)"
     )
+    rescan_floor: float = Field(
+        0.0, description="a query whose scan finds no box in any frame is scanned once more with this "
+        "response floor (>= response_floor = off)"
+    )
 
 
 class FusionConfig(_Section):
@@ -136,10 +140,20 @@ class FusionConfig(_Section):
         "product", description="weight-free fusion: p = a * kappa(j) ('product') or (1-w) a + w kappa(j)"
     )
     glm_weight: float = Field(0.5, description="w of the 'sum' weight-free fusion")
-    mask_threshold: float = 0.5
-    relative_threshold: float = Field(
-        0.5, description="weak frames: mask = p > relative * max p (0 = fixed threshold only)"
+    mask_threshold: float = Field(
+        0.5, description="mask = p > min(mask_threshold, relative_threshold x the candidate's peak p)"
     )
+    relative_threshold: float = Field(
+        0.5, description="mask threshold relative to the candidate's peak p (0 = fixed threshold only)"
+    )
+    merge_glm_box: bool = Field(
+        False, description="the box also takes every mask component overlapping the GLM's target box"
+    )
+    candidates: int = Field(
+        5, ge=1, description="detections tried per frame: the components around the N strongest local "
+        "maxima of p; the ranking score (`score`) picks one (1 = the strongest only)"
+    )
+    candidate_nms: int = Field(5, ge=1, description="local-maximum window (cells) of the candidates")
     min_peak: float = Field(0.1, description="below this max p a frame has no mask and no box")
     small_box_cells: float = Field(
         0.0,

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from eagle_cli.errors import InputError
-from eagle_cli.model.fusion import load_checkpoint, mask_from_probability, weight_free_fusion
+from eagle_cli.model.fusion import candidate_peaks, load_checkpoint, mask_from_probability, weight_free_fusion
 from eagle_cli.model.label_encoder import (
     LearnedWeightEncoder,
     WeightFreeLabelEncoder,
@@ -88,3 +88,33 @@ def test_checkpoint_errors_name_file_and_keys(tmp_path) -> None:
     torch.save({"kappa.0.weight": torch.zeros(1)}, path)
     with pytest.raises(InputError, match=r"decoder\.\*"):
         load_checkpoint(path, ("kappa", "decoder"))
+
+
+def test_candidate_peaks_are_the_local_maxima_strongest_first() -> None:
+    p = np.zeros((20, 20), np.float32)
+    p[3, 4], p[3, 5] = 0.9, 0.5  # (3, 5) is inside (3, 4)'s 5x5 window: not a maximum
+    p[15, 15] = 0.7
+    p[10, 2] = 0.3
+    p[18, 1] = 0.05  # below min_value
+    c = candidate_peaks(p, k=5, nms=5, min_value=0.1)
+    assert c.tolist() == [[3, 4], [15, 15], [10, 2]]
+    assert candidate_peaks(p, k=2, nms=5).tolist() == [[3, 4], [15, 15]]
+    # (3, 5) borders (3, 4) in a 3x3 window as well
+    assert [3, 5] not in candidate_peaks(p, k=9, nms=3).tolist()
+    assert candidate_peaks(np.zeros((4, 4), np.float32), 3).shape == (0, 2)
+
+
+def test_mask_around_a_given_peak_uses_its_own_level_and_component() -> None:
+    prob = np.zeros((100, 100), np.float32)
+    prob[10:20, 10:30] = 0.9
+    prob[60:70, 60:65] = 0.3  # weaker component: below 0.5 x 0.9, so invisible to the global mask
+    prob[62:66, 61:64] = 0.4
+    glob = mask_from_probability(prob, 1.0, 0.8, relative=0.5, min_peak=0.1)
+    assert glob.box.tolist() == [10, 10, 30, 20]
+    # around (63, 62): threshold 0.5 x 0.4 = 0.2 keeps the whole 0.3 block, and only that block
+    cand = mask_from_probability(prob, 1.0, 0.8, relative=0.5, min_peak=0.1, peak_yx=(63, 62))
+    assert cand.box.tolist() == [60, 60, 65, 70]
+    assert cand.s_conf == pytest.approx(float(prob[60:70, 60:65].mean()))
+    # a relative threshold above the block level keeps only the 0.4 core
+    core = mask_from_probability(prob, 1.0, 0.8, relative=0.8, min_peak=0.1, peak_yx=(63, 62))
+    assert core.box.tolist() == [61, 62, 64, 66]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.tracker import EagleLocalizer
@@ -39,3 +40,29 @@ def test_object_found_and_scores_separate_presence(seed: int, scan: str) -> None
     assert np.median(present) > np.percentile(absent, 90)
     assert np.all((r.scores >= 0) & (r.scores <= 1))
     assert {"backbone", "amm", "glm", "fusion", "mask_box", "update", "total"} <= set(r.timings)
+
+
+def test_a_scan_without_any_box_is_rescanned_with_the_lower_floor(monkeypatch) -> None:
+    """A query whose calibrated GLM map is 0 everywhere at the default floor (forced here) gets no box
+    in any frame; the rescan at `glm.rescan_floor` finds the object, and turning it off keeps the
+    empty answer."""
+    from eagle_cli.model import glm
+
+    real = glm.LocalisationModel.calibrate
+
+    def silent_at_default_floor(self, h):
+        return torch.zeros_like(h) if self.cfg.response_floor == 0.4 else real(self, h)
+
+    monkeypatch.setattr(glm.LocalisationModel, "calibrate", silent_at_default_floor)
+    seq = make_sequence(seed=0)
+    query = make_query(seq, crop_frame=8, query_frame=40)
+    off = EagleLocalizer(EagleConfig().with_overrides(["glm.rescan_floor=0.4"])).localize(query)
+    assert not np.isfinite(off.boxes).any() and off.timings["rescan"] == 0.0
+    on = EagleLocalizer(EagleConfig()).localize(query)
+    assert on.timings["rescan"] == 1.0 and on.timings["total"] > 0
+    ious = [
+        box_iou(b, seq.gt_boxes[f]) if np.isfinite(b).all() else 0.0
+        for f, b in zip(on.frames, on.boxes, strict=True)
+        if seq.gt_boxes[f] is not None
+    ]
+    assert np.mean(np.array(ious) >= 0.5) >= 0.5, np.round(ious, 2)

@@ -16,13 +16,20 @@ Learned fusion (checkpoint in cfg.fusion.checkpoint, keys `kappa.*`, `decoder.*`
 conv3x3-BN-ReLU (1 -> D) on the raw GLM map, decoder = conv3x3-ReLU-conv3x3 (D -> 1) logits on
 A_sigma(F) + kappa(H_J), p = sigmoid.
 
-Box: the bounding rectangle of the selected connected components of the mask: the component
-holding the peak of p, plus every component that overlaps the GLM's target box (centred on the
-GLM peak, side = the estimated target size). The mask threshold is cfg.fusion.mask_threshold,
-lowered to relative_threshold * max(p) for frames whose peak is weaker (but >= min_peak), so a weak
-yet clear detection still yields a box while its s_conf stays low. s_conf = mean p inside the
-mask; P_av = s_conf, P_lambda = mean of the mask's p above lambda, P_max = max. With an empty mask
-(max p < min_peak): s_conf = P_av = P_max = max p, P_lambda = 0, box and centre NaN.
+Box: the bounding rectangle of the mask component holding a peak of p (with
+`fusion.merge_glm_box`, also every component overlapping the GLM's target box: centred on the GLM
+peak, side = the estimated target size). The mask threshold is cfg.fusion.mask_threshold, lowered to
+relative_threshold x the peak's p when that is smaller and the peak >= min_peak (so a weak yet clear
+detection still yields a box while its s_conf stays low). s_conf = mean p inside the mask; P_av =
+s_conf, P_lambda = mean of the mask's p above lambda, P_max = max. With an empty mask (max p <
+min_peak): s_conf = P_av = P_max = max p, P_lambda = 0, box and centre NaN.
+
+Candidates (`fusion.candidates` = N > 1): the N strongest local maxima of p (`candidate_peaks`) each
+give a mask at their own level (`peak_yx`); the tracker keeps the one its ranking score likes best.
+Why: with the weight-free parts the strongest peak of p lies on the target in about half of the
+frames that show it, one of the five strongest in about 60 %; the verification against the query
+crop picks among them, and the mask at the candidate's own level is tighter than one cut at the
+frame's global maximum.
 
 Optional size priors (off by default; `fusion.window_factor`, `fusion.spread_factor`), given the
 expected target size (query box / GLM scale): the mask is cut to a window of window_factor x that
@@ -126,6 +133,18 @@ class FrameOutput:
     p_max: float
 
 
+def candidate_peaks(p_cells: np.ndarray, k: int, nms: int = 5, min_value: float = 0.0) -> np.ndarray:
+    """(H, W) cell map -> (n, 2) int cells (row, col) of its n <= k strongest local maxima, strongest
+    first: cells equal to the max over their nms x nms neighbourhood and above min_value (ties in a
+    flat top all count; the caller's components merge them)."""
+    t = torch.from_numpy(np.ascontiguousarray(p_cells, dtype=np.float32))[None, None]
+    h, w = p_cells.shape
+    local = F.max_pool2d(t, nms, stride=1, padding=nms // 2)[0, 0, :h, :w].numpy()
+    ys, xs = np.nonzero((p_cells >= local) & (p_cells > min_value))
+    order = np.argsort(-p_cells[ys, xs], kind="stable")[:k]
+    return np.stack([ys[order], xs[order]], axis=1).astype(np.int64)
+
+
 def mask_from_probability(
     prob: np.ndarray,
     threshold: float,
@@ -136,14 +155,19 @@ def mask_from_probability(
     expected_wh: np.ndarray | None = None,
     window_factor: float = 0.0,
     spread_factor: float = 0.0,
+    peak_yx: tuple[int, int] | None = None,
 ) -> FrameOutput:
     """prob (S, S) in [0, 1] -> mask (selected components), box, centroid and the probability stats.
 
-    The mask is prob > t with t = threshold, lowered to relative * max(prob) when that is smaller
-    and max(prob) >= min_peak (so a weak but clear peak still gives a box; its low probabilities
-    keep s_conf low). relative = 0 disables the adaptive part.
+    The mask is prob > t with t = threshold, lowered to relative * (reference peak) when that is
+    smaller and the peak >= min_peak (so a weak but clear peak still gives a box; its low
+    probabilities keep s_conf low). relative = 0 disables the adaptive part. The reference peak is
+    max(prob), or prob at pixel `peak_yx` (row, col) when given: then the mask is the component
+    holding that pixel (a candidate detection other than the strongest one).
     """
     pmax = float(prob.max()) if prob.size else 0.0
+    if peak_yx is not None:
+        pmax = float(prob[peak_yx])
     if relative > 0 and pmax >= min_peak:
         threshold = min(threshold, relative * pmax)
     binary = (prob > threshold).astype(np.uint8)
@@ -168,8 +192,10 @@ def mask_from_probability(
     if not binary.any():
         return FrameOutput(np.zeros(prob.shape, bool), nan4, nan2, pmax_all, pmax_all, 0.0, pmax_all)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
-    masked = np.where(binary > 0, prob, -1.0)
-    peak_label = labels.flat[int(np.argmax(masked))]
+    if peak_yx is not None and binary[peak_yx]:
+        peak_label = labels[peak_yx]
+    else:
+        peak_label = labels.flat[int(np.argmax(np.where(binary > 0, prob, -1.0)))]
     keep = {int(peak_label)}
     if glm_box is not None and np.all(np.isfinite(glm_box)):
         x1, y1, x2, y2 = glm_box

@@ -6,9 +6,11 @@
    GLM static snapshots + DCF c (N_init iterations), calibration levels.
 2. track: the search window [0, query_frame) in `cfg.schedule.scan` order (backward default);
    each frame: features (whole letterboxed frame, no motion prior) -> A_sigma(F) and the GLM
-   score map (scale pyramid) -> fusion -> mask -> box, s_conf, P statistics, and the ranking score
-   the post-processing uses (`cfg.fusion.score`: s_conf, the verification v of `verify.py`, or
-   sqrt(s_conf x v), the default).
+   score map (scale pyramid) -> fusion -> candidate masks (one per strong local maximum of p,
+   `fusion.candidates`) -> box, s_conf, P statistics, and the ranking score the post-processing
+   uses (`cfg.fusion.score`: s_conf, the verification v of `verify.py`, or sqrt(s_conf x v), the
+   default); the candidate with the best ranking score is the frame's detection. A scan that finds
+   no box in any frame is run once more with the lower GLM floor `glm.rescan_floor`.
 3. update_memory (online schedule): on update frames (every processed frame for the first
    `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), sharp (not
    blur-flagged) result is admitted to both banks and both learners take N_update iterations.
@@ -40,6 +42,7 @@ from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryI
 from eagle_cli.model.fusion import (
     FrameOutput,
     LearnedFusion,
+    candidate_peaks,
     load_checkpoint,
     mask_from_probability,
     sub_state,
@@ -225,11 +228,14 @@ class EagleLocalizer:
 
     # -- track one frame ---------------------------------------------------------------------
     @torch.no_grad()
-    def track(self, feat: torch.Tensor, timings: dict[str, float]) -> tuple[FrameOutput, float]:
-        """feat (1, C, H, W) scaled features -> (frame output, calibrated GLM peak)."""
+    def track(self, feat: torch.Tensor, timings: dict[str, float]) -> tuple[list[FrameOutput], float]:
+        """feat (1, C, H, W) scaled features -> (candidate frame outputs, strongest first; calibrated
+        GLM peak). One candidate per distinct mask component around the `fusion.candidates` strongest
+        local maxima of p (one output, possibly empty, when there is no maximum)."""
         st = self.state
         assert st is not None
         cfg = self.cfg
+        fc = cfg.fusion
         stride = self.backbone.stride
         t0 = time.process_time()
         amm_out = st.amm.apply(feat)
@@ -240,28 +246,42 @@ class EagleLocalizer:
             p_cells = self.learned_fusion(amm_out, resp.raw)[0]
         else:
             a = st.amm.foreground(amm_out)
-            p_cells = weight_free_fusion(
-                a, resp.score, resp.size_cells, cfg.fusion.mode, cfg.fusion.glm_weight
-            )[0]
+            p_cells = weight_free_fusion(a, resp.score, resp.size_cells, fc.mode, fc.glm_weight)[0]
         size = feat.shape[-1] * stride
-        prob = upsample_cells_to_pixels(p_cells.numpy(), stride, size)
+        p_np = p_cells.numpy()
+        prob = upsample_cells_to_pixels(p_np, stride, size)
         t3 = time.process_time()
         score = resp.score[0]
         iy, ix = divmod(int(torch.argmax(score)), score.shape[-1])
         half = 0.5 * float(resp.size_cells[0]) * stride
         cx, cy = (ix + 0.5) * stride, (iy + 0.5) * stride
-        glm_box = np.array([cx - half, cy - half, cx + half, cy + half])
-        out = mask_from_probability(
-            prob,
-            cfg.fusion.mask_threshold,
-            cfg.vq3d.lam,
-            glm_box,
-            cfg.fusion.relative_threshold,
-            cfg.fusion.min_peak,
-            None if st.query_wh is None else st.query_wh / float(resp.scale[0]),
-            cfg.fusion.window_factor,
-            cfg.fusion.spread_factor,
-        )
+        glm_box = np.array([cx - half, cy - half, cx + half, cy + half]) if fc.merge_glm_box else None
+        expected = None if st.query_wh is None else st.query_wh / float(resp.scale[0])
+
+        def output(peak_yx: tuple[int, int] | None) -> FrameOutput:
+            return mask_from_probability(
+                prob,
+                fc.mask_threshold,
+                cfg.vq3d.lam,
+                glm_box,
+                fc.relative_threshold,
+                fc.min_peak,
+                expected,
+                fc.window_factor,
+                fc.spread_factor,
+                peak_yx,
+            )
+
+        outs: list[FrameOutput] = []
+        if fc.candidates > 1:
+            last = size - 1
+            for r, c in candidate_peaks(p_np, fc.candidates, fc.candidate_nms, fc.min_peak):
+                yx = (min(int((r + 0.5) * stride), last), min(int((c + 0.5) * stride), last))
+                if any(o.mask[yx] for o in outs):
+                    continue  # same component as a stronger candidate
+                outs.append(output(yx))
+        if not outs:
+            outs.append(output(None))
         if self.debug is not None:
             a_dbg = st.amm.foreground(amm_out)[0]
             self.debug.append(
@@ -274,20 +294,18 @@ class EagleLocalizer:
                     glm_xy=(cx, cy),
                 )
             )
-        if (
-            np.isfinite(out.box).all()
-            and float(resp.size_cells[0]) < cfg.fusion.small_box_cells
-            and st.query_wh is not None
-        ):
+        if float(resp.size_cells[0]) < fc.small_box_cells and st.query_wh is not None:
             # tiny target (a cell or two): the upsampled cell map cannot give its extent; use the
             # query box scaled by the GLM's scale estimate, centred on the mask centroid
             w, h = st.query_wh / float(resp.scale[0])
-            cx, cy = out.center
-            out.box = np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+            for out in outs:
+                if np.isfinite(out.box).all():
+                    mx, my = out.center
+                    out.box = np.array([mx - w / 2, my - h / 2, mx + w / 2, my + h / 2])
         t4 = time.process_time()
         for k, dt in (("amm", t1 - t0), ("glm", t2 - t1), ("fusion", t3 - t2), ("mask_box", t4 - t3)):
             timings[k] = timings.get(k, 0.0) + dt
-        return out, float(resp.peak[0])
+        return outs, float(resp.peak[0])
 
     # -- online memory update ----------------------------------------------------------------
     @torch.no_grad()
@@ -337,6 +355,29 @@ class EagleLocalizer:
 
     # -- whole query -------------------------------------------------------------------------
     def localize(self, query: QueryInput, progress: ProgressFn | None = None) -> LocalizationResult:
+        """Scan the search window; a scan with no detection in any frame (the calibrated GLM map
+        never cleared `glm.response_floor`) is run once more with `glm.rescan_floor`
+        (timings["rescan"] = 1, timings["total"] covers both scans)."""
+        res = self._scan(query, progress)
+        glm_cfg = self.cfg.glm
+        res.timings["rescan"] = 0.0
+        if glm_cfg.rescan_floor >= glm_cfg.response_floor or not res.frames.size:
+            return res
+        if np.isfinite(res.boxes).any():
+            return res
+        base = self.cfg
+        self.cfg = base.model_copy(
+            update={"glm": glm_cfg.model_copy(update={"response_floor": glm_cfg.rescan_floor})}
+        )
+        try:
+            again = self._scan(query, None)  # the frames were already counted in the progress
+        finally:
+            self.cfg = base
+        again.timings["rescan"] = 1.0
+        again.timings["total"] += res.timings["total"]
+        return again
+
+    def _scan(self, query: QueryInput, progress: ProgressFn | None) -> LocalizationResult:
         cfg = self.cfg
         timings: dict[str, float] = {}
         self.update_times = {"amm": 0.0, "glm": 0.0}
@@ -363,12 +404,16 @@ class EagleLocalizer:
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1
             for j, fno in enumerate(idx):
                 i = start + j
-                out, peak = self.track(feats[j : j + 1], timings)
+                outs, peak = self.track(feats[j : j + 1], timings)
                 st.glm.record(peak)
-                boxes[i], centers[i] = out.box, out.center
                 tv = time.process_time()
-                scores[i], verify[i] = self.frame_score(imgs[j], out)
+                # the candidate the ranking score likes best is the frame's detection
+                scored = [self.frame_score(imgs[j], o) for o in outs]
+                best = max(range(len(outs)), key=lambda c: scored[c][0])
+                out = outs[best]
+                scores[i], verify[i] = scored[best]
                 timings["verify"] = timings.get("verify", 0.0) + time.process_time() - tv
+                boxes[i], centers[i] = out.box, out.center
                 s_conf[i], p_av[i], p_lam[i], p_max[i] = out.s_conf, out.p_av, out.p_lambda, out.p_max
                 t3 = time.process_time()
                 blurred = bool(blur[fno]) if fno < blur.size else False

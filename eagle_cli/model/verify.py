@@ -11,7 +11,8 @@ post-processing ranks is a check of the detected region against the query crop:
 T_s = the query crop (letterboxed crop frame, crop box) resized to the detection's size times s,
 keeping the query's aspect ratio; the search region is the detection box grown by `search` x its
 size per side; NCC = OpenCV TM_CCOEFF_NORMED on RGB. v = clip(max NCC, 0, 1); 0 without a box.
-EAGLE decides *where* (its box); the check only re-scores that place, so it cannot move the box.
+EAGLE proposes *where* (its candidate boxes); the check only re-scores those places (the tracker
+keeps the best-scored candidate), so it never moves a box.
 """
 
 from __future__ import annotations
