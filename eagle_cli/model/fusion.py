@@ -165,9 +165,8 @@ def mask_from_probability(
     max(prob), or prob at pixel `peak_yx` (row, col) when given: then the mask is the component
     holding that pixel (a candidate detection other than the strongest one).
     """
-    pmax = float(prob.max()) if prob.size else 0.0
-    if peak_yx is not None:
-        pmax = float(prob[peak_yx])
+    pmax_all = float(prob.max()) if prob.size else 0.0
+    pmax = pmax_all if peak_yx is None else float(prob[peak_yx])
     if relative > 0 and pmax >= min_peak:
         threshold = min(threshold, relative * pmax)
     binary = (prob > threshold).astype(np.uint8)
@@ -188,7 +187,6 @@ def mask_from_probability(
             win[y0:y1, x0:x1] = 1
             binary &= win
     nan2, nan4 = np.full(2, np.nan), np.full(4, np.nan)
-    pmax_all = float(prob.max()) if prob.size else 0.0
     if not binary.any():
         return FrameOutput(np.zeros(prob.shape, bool), nan4, nan2, pmax_all, pmax_all, 0.0, pmax_all)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)

@@ -361,9 +361,8 @@ class EagleLocalizer:
         res = self._scan(query, progress)
         glm_cfg = self.cfg.glm
         res.timings["rescan"] = 0.0
-        if glm_cfg.rescan_floor >= glm_cfg.response_floor or not res.frames.size:
-            return res
-        if np.isfinite(res.boxes).any():
+        found_any = bool(np.isfinite(res.boxes).any())
+        if glm_cfg.rescan_floor >= glm_cfg.response_floor or found_any or not res.frames.size:
             return res
         base = self.cfg
         self.cfg = base.model_copy(
