@@ -42,6 +42,7 @@ VARIANTS: dict[str, list[str]] = {
     "s_conf_0.4": ["amm.admit_conf=0.4"],
     "s_conf_0.8": ["amm.admit_conf=0.8"],
     "single_candidate": ["fusion.candidates=1"],
+    "no_verify_gate": ["amm.admit_verify=0"],
     "template": ["method=template"],
 }
 # variants that change only the temporal ranking or the post-processing of the base variant's per-frame

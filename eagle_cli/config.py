@@ -77,9 +77,9 @@ class AMMConfig(_Section):
     capacity: int = Field(50, description="O_MAX")
     admit_conf: float = Field(0.6, description="s_conf admission threshold")
     admit_verify: float = Field(
-        0.0,
-        description="and the verification v >= this (fusion.score verify/geometric; 0 = off): the "
-        "weight-free s_conf alone admits absent frames",
+        0.7,
+        description="and the verification v >= this to enter either memory (fusion.score verify/geometric; "
+        "0 = off, the paper's rule): the weight-free s_conf alone admits mostly off-target frames",
     )
     query_permanent: bool = Field(True, description="False = ablation 'Q0 -> phi' (query replaceable FIFO)")
     use_modulator: bool = Field(True, description="False = ablation 'w/o P' (binary mask label)")

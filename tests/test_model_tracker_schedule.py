@@ -68,6 +68,22 @@ def test_admission_blur_and_sparse_schedule() -> None:
     assert not loc.update_memory(feat, _output(0.9, (0.0, 0.0, 0.0, 0.0)), 5, blurred=False)
 
 
+def test_verification_gate_on_admission() -> None:
+    """Default amm.admit_verify = 0.7: a confident frame enters both banks only with v >= 0.7;
+    v = NaN (a score that computes no v) leaves the gate out; 0 switches it off."""
+    assert EagleConfig().amm.admit_verify == 0.7
+    loc, feat = _localizer(**{"amm.n_augment": 0})
+    st = loc.state
+    assert not loc.update_memory(feat, _output(0.9), 0, blurred=False, verify=0.69)
+    assert st.amm.bank.frames == [-1] and st.glm.bank.frames == [-1]
+    assert loc.update_memory(feat, _output(0.9), 1, blurred=False, verify=0.7)
+    assert st.amm.bank.frames == [-1, 1] and st.glm.bank.frames == [-1, 1]
+    assert loc.update_memory(feat, _output(0.9), 2, blurred=False)  # verify NaN
+    assert st.amm.bank.frames == [-1, 1, 2]
+    off, feat = _localizer(**{"amm.n_augment": 0, "amm.admit_verify": 0})
+    assert off.update_memory(feat, _output(0.9), 0, blurred=False, verify=0.0)
+
+
 def test_low_global_confidence_halts_and_reverts_to_query_state() -> None:
     loc, feat = _localizer(**{"schedule.revert_window": 3, "amm.n_augment": 0})
     st = loc.state
