@@ -12,8 +12,9 @@
    default); the candidate with the best ranking score is the frame's detection. A scan that finds
    no box in any frame is run once more with the lower GLM floor `glm.rescan_floor`.
 3. update_memory (online schedule): on update frames (every processed frame for the first
-   `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), sharp (not
-   blur-flagged) result is admitted to both banks and both learners take N_update iterations.
+   `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), verified
+   (v >= admit_verify, when the ranking score computes v), sharp (not blur-flagged) result is
+   admitted to both banks and both learners take N_update iterations.
    The global s_conf is the mean s_conf of the last `revert_window` processed frames; when it
    falls below `revert_conf` updates halt and both memories revert to the query-only state; they
    resume once the global s_conf is back at or above `revert_conf`.
