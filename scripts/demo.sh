@@ -19,7 +19,7 @@ fi
 echo "== eagle preprocess"
 $EAGLE preprocess --annotations "$DATA/vq_val.json" --clips "$DATA/clips" --out "$CACHE" --workers 2
 
-echo "== eagle predict vq2d (EAGLE, weight-free fhog backbone)"
+echo "== eagle predict vq2d (EAGLE, ImageNet MobileNetV2 backbone)"
 $EAGLE predict vq2d --annotations "$DATA/vq_val.json" --cache "$CACHE" --out "$OUT/pred_vq2d.json" --overwrite
 
 echo "== eagle evaluate vq2d"

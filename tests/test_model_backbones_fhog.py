@@ -23,7 +23,7 @@ def _ramp(theta_deg: float, size: int = 64) -> np.ndarray:
 
 @pytest.mark.parametrize(("cell", "grid"), [(None, 112), (8, 56)])
 def test_build_and_shape(cell, grid):
-    cfg = BackboneConfig() if cell is None else BackboneConfig(fhog_cell=cell)
+    cfg = BackboneConfig(name="fhog") if cell is None else BackboneConfig(name="fhog", fhog_cell=cell)
     bb = build_backbone(cfg)
     assert (bb.name, bb.stride, bb.channels) == ("fhog", 448 // grid, 42)
     out = bb(torch.rand(2, 3, 448, 448))

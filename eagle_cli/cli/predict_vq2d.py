@@ -22,8 +22,16 @@ def predict_vq2d_cmd(
         list[str] | None, typer.Option("--set", help="config override, e.g. amm.enabled=false")
     ] = None,
     device: Annotated[str | None, typer.Option(help="cpu or cuda")] = None,
-    backbone: Annotated[str | None, typer.Option(help="fhog | dinov2_vits14 | dinov2_vitb14")] = None,
-    weights: Annotated[Path | None, typer.Option(help="local DINOv2 checkpoint (official format)")] = None,
+    backbone: Annotated[
+        str | None,
+        typer.Option(
+            help="mobilenetv2 (default) | fhog | resnet18 | resnet50 | dinov2_vits14 | dinov2_vitb14; with "
+            "--method template: match on this backbone's features (pixels = RGB NCC, the template default)"
+        ),
+    ] = None,
+    weights: Annotated[
+        Path | None, typer.Option(help="local backbone checkpoint (ResNet, DINOv2, or a MobileNetV2 file)")
+    ] = None,
     sam_weights: Annotated[Path | None, typer.Option("--sam-weights", help="local SAM checkpoint")] = None,
     method: Annotated[str | None, typer.Option(help="eagle | template")] = None,
     scan: Annotated[str | None, typer.Option(help="backward | forward over [0, query_frame)")] = None,
@@ -54,6 +62,10 @@ def predict_vq2d_cmd(
             data[section][key] = value
     if method is not None:
         data["method"] = method
+    if data["method"] == "template" and backbone is not None:
+        data["template"]["features"] = "pixels" if backbone == "pixels" else "backbone"
+        if backbone == "pixels":
+            data["backbone"]["name"] = cfg.backbone.name
     cfg = EagleConfig.from_dict(data, source="command line")
     s = predict_vq2d(annotations, cache, out, cfg, overwrite=overwrite, limit=limit, show_progress=not quiet)
     typer.echo(

@@ -93,6 +93,46 @@ DEFAULT_PLANS: tuple[SplicePlan, ...] = (
 )
 PLAN_NAMES: tuple[str, ...] = tuple(p.name for p in DEFAULT_PLANS)
 
+# Sequences the model is tuned on (the default plans above) and the held-out ones: a number measured on
+# the held-out plans comes from DAVIS sequences no setting was chosen on.
+DEV_SEQUENCES: tuple[str, ...] = (
+    "blackswan", "car-shadow", "dog", "soapbox", "libby", "bmx-trees", VOT_SEQUENCE
+)
+HELDOUT_LENGTHS: dict[str, int] = {
+    "cows": 104, "dance-twirl": 90, "drift-chicane": 52, "drift-straight": 50, "goat": 90,
+    "horsejump-high": 50, "kite-surf": 50, "motocross-jump": 40, "paragliding-launch": 80, "parkour": 100,
+    "scooter-black": 43,
+}
+
+
+def _heldout_plan(a: str, b: str, title: str) -> SplicePlan:
+    """A shown for its first 40 %, B for its first 40 %, A to its end, then 15 more frames of B."""
+    la, lb = HELDOUT_LENGTHS[a], HELDOUT_LENGTHS[b]
+    a1, b1 = round(0.4 * la), round(0.4 * lb)
+    return _plan(f"{a}__{b}", title, a, b, (0, a1, la), (0, b1, min(lb, b1 + 15)))
+
+
+# Two distractors per held-out target, never of the target's category (people, animals and vehicles kept
+# apart where the target carries a rider).
+HELDOUT_PLANS: tuple[SplicePlan, ...] = tuple(
+    _heldout_plan(a, b, t)
+    for a, t, bs in (
+        ("cows", "cow", ("drift-straight", "kite-surf")),
+        ("dance-twirl", "person", ("goat", "drift-chicane")),
+        ("drift-chicane", "car", ("cows", "paragliding-launch")),
+        ("drift-straight", "car", ("goat", "dance-twirl")),
+        ("goat", "goat", ("scooter-black", "parkour")),
+        ("horsejump-high", "horse", ("drift-chicane", "cows")),
+        ("kite-surf", "kite surfer", ("goat", "drift-straight")),
+        ("motocross-jump", "motorbike", ("cows", "goat")),
+        ("paragliding-launch", "paraglider", ("cows", "drift-straight")),
+        ("parkour", "person", ("goat", "drift-chicane")),
+        ("scooter-black", "scooter", ("cows", "goat")),
+    )
+    for b in bs
+)
+PLAN_SETS: dict[str, tuple[SplicePlan, ...]] = {"dev": DEFAULT_PLANS, "heldout": HELDOUT_PLANS}
+
 MIN_QUERY_GAP = 4  # query_frame >= track end + this (the object has been gone a while)
 # the visual crop is drawn among the frames of largest object area in the first occurrence
 CROP_CANDIDATES = 5
@@ -295,6 +335,7 @@ def build_spliced_dataset(
     size: tuple[int, int] | None = None,
     clips: Sequence[str] | None = None,
     overwrite: bool = False,
+    plan_set: str = "dev",
 ) -> dict[str, Any]:
     """Write the spliced real VQ2D benchmark into `out_dir`; returns the annotations (vq_val.json) dict.
 
@@ -308,6 +349,8 @@ def build_spliced_dataset(
             None keeps each target sequence's native resolution (DAVIS 854x480, VOT 480x360).
         clips: names from `PLAN_NAMES` to build (default: all).
         overwrite: replace an existing `out_dir/vq_val.json`.
+        plan_set: "dev" (the 7 default plans, on the sequences the model was tuned on) or "heldout"
+            (22 plans on the 11 DAVIS sequences kept out of all tuning).
     """
     repeat = fps / CLIP_FPS
     if fps <= 0 or abs(repeat - round(repeat)) > 1e-9:
@@ -316,13 +359,14 @@ def build_spliced_dataset(
     if size is not None and (len(size) != 2 or any(int(v) <= 0 or int(v) % 2 for v in size)):
         raise InputError(f"size: expected (W, H) with positive even sides (H.264 yuv420p), found {size!r}")
     size = None if size is None else (int(size[0]), int(size[1]))
-    plans = list(DEFAULT_PLANS)
+    if plan_set not in PLAN_SETS:
+        raise InputError(f"plan_set: expected one of {sorted(PLAN_SETS)}, found {plan_set!r}")
+    plans = list(PLAN_SETS[plan_set])
     if clips is not None:
-        unknown = [c for c in clips if c not in PLAN_NAMES]
+        names = [p.name for p in plans]
+        unknown = [c for c in clips if c not in names]
         if unknown:
-            raise InputError(
-                f"clips: unknown splice plan(s) {unknown}; expected names from {list(PLAN_NAMES)}"
-            )
+            raise InputError(f"clips: unknown splice plan(s) {unknown}; expected names from {names}")
         plans = [p for p in plans if p.name in set(clips)]
     sources = RealSources(shared_real_dir)
     for plan in plans:

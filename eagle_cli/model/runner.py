@@ -112,6 +112,10 @@ def load_record(path: Path, chash: str) -> dict[str, Any] | None:
 
 def make_localizer(cfg: EagleConfig) -> Localizer:
     """EAGLE or the template baseline (imported lazily: the template needs no torch model)."""
+    if cfg.method == "template" and cfg.template.features == "backbone":
+        from eagle_cli.model.feature_template import FeatureTemplateLocalizer
+
+        return FeatureTemplateLocalizer(cfg)
     if cfg.method == "template":
         from eagle_cli.model.template import TemplateLocalizer
 
@@ -328,9 +332,19 @@ def _worker_init(cfg_json: str, cache_dir: str, out: str, chash: str, source: st
     torch.set_num_threads(1)  # the localizer may have set its own count
 
 
-def _worker_run(spec: QuerySpec) -> tuple[str, int, float]:
+def _worker_run_clip(specs: list[QuerySpec]) -> list[tuple[str, int, float]]:
+    """All queries of one clip in one worker, so they share its backbone features (model/features.py)."""
     assert _WORKER is not None
-    return _WORKER.run(spec)
+    return [_WORKER.run(spec) for spec in specs]
+
+
+def group_by_clip(specs: list[QuerySpec]) -> list[list[QuerySpec]]:
+    """Queries grouped by clip (each group in annotation order), largest total search window first, so
+    that a pool of workers finishes at about the same time (longest-processing-time-first)."""
+    groups: dict[str, list[QuerySpec]] = {}
+    for s in specs:
+        groups.setdefault(s.clip_uid, []).append(s)
+    return sorted(groups.values(), key=lambda g: -sum(max(0, s.query_frame) for s in g))
 
 
 def build_predictions(annotations: dict[str, Any], tracks: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -503,9 +517,9 @@ def _run_queries(
                 initializer=_worker_init,
                 initargs=(cfg.model_dump_json(), str(cache_dir), str(out), chash, source),
             ) as pool:
-                futures = [pool.submit(_worker_run, s) for s in todo]
+                futures = [pool.submit(_worker_run_clip, g) for g in group_by_clip(todo)]
                 for fut in as_completed(futures):
-                    _, n, _ = fut.result()
-                    on_frames(n)
-                    bar.update(qtask, advance=1)
+                    done = fut.result()
+                    on_frames(sum(n for _, n, _ in done))
+                    bar.update(qtask, advance=len(done))
     return frames_done

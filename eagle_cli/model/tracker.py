@@ -40,6 +40,7 @@ import torch
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.amm import AppearanceModel, augment_query
 from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.features import ClipFeatures, aligned_batches, frames_to_tensor
 from eagle_cli.model.fusion import (
     FrameOutput,
     LearnedFusion,
@@ -66,12 +67,6 @@ def is_update_frame(k: int, dense_frames: int, sparse_every: int) -> bool:
     return (k - (dense_frames - 1)) % max(1, sparse_every) == 0
 
 
-def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
-    """(n, S, S, 3) uint8 RGB -> (n, 3, S, S) float32 in [0, 1]."""
-    arr = np.ascontiguousarray(frames if frames.ndim == 4 else frames[None])
-    return torch.from_numpy(arr).permute(0, 3, 1, 2).float().div_(255.0)
-
-
 @dataclass
 class TrackerState:
     """What changes while scanning one query."""
@@ -89,6 +84,17 @@ class TrackerState:
     reverts: int = 0
     query_wh: np.ndarray | None = None  # (2,) query mask box width, height (letterboxed pixels)
     query_patch: np.ndarray | None = None  # (h, w, 3) float32 crop-box pixels of the crop frame
+
+
+def normalise_features(
+    f: torch.Tensor, scale: float, mean: torch.Tensor | None, std: torch.Tensor | None
+) -> torch.Tensor:
+    """(n, C, h, w) raw features -> ((f - mean) / std) * scale with per-channel (C,) mean and std."""
+    if mean is not None:
+        f = f - mean[None, :, None, None]
+    if std is not None:
+        f = f / std[None, :, None, None]
+    return f * scale
 
 
 class EagleLocalizer:
@@ -109,6 +115,9 @@ class EagleLocalizer:
 
             backbone = build_backbone(cfg.backbone)
         self.backbone = backbone
+        self.clip_features = ClipFeatures(
+            backbone, cfg.schedule.batch_frames, cfg.runner.feature_cache_mb * 2**20
+        )
         if initial_mask_fn is None:
             from eagle_cli.model.initial_mask import initial_query_mask
 
@@ -153,14 +162,10 @@ class EagleLocalizer:
         std: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(n, S, S, 3) uint8 -> (n, C, S/stride, S/stride) float32: ((F - mean) / std) * scale."""
-        f = self.backbone(frames_to_tensor(frames)).float().cpu()
-        if mean is not None:
-            f = f - mean[None, :, None, None]
-        if std is not None:
-            f = f / std[None, :, None, None]
-        return f * scale
+        return normalise_features(self.backbone(frames_to_tensor(frames)).float().cpu(), scale, mean, std)
 
     # -- initialize --------------------------------------------------------------------------
+
     @torch.no_grad()
     def initialize(self, query: QueryInput) -> TrackerState:
         cfg = self.cfg
@@ -392,13 +397,14 @@ class EagleLocalizer:
         centers = np.full((n, 2), np.nan)
         scores, s_conf, verify, p_av, p_lam, p_max = (np.zeros(n) for _ in range(6))
         blur = np.asarray(query.frames.blur_flags, bool)
-        bs = max(1, cfg.schedule.batch_frames)
-        for start in range(0, n, bs):
-            idx = order[start : start + bs]
+        start = 0
+        # batches inside aligned blocks: a block's features are computed once per clip (ClipFeatures)
+        for idx in aligned_batches(order, self.clip_features.block):
             t = time.process_time()
             imgs = query.frames.frames(idx)
             t1 = time.process_time()
-            feats = self.features(imgs, st.feat_scale, st.feat_mean, st.feat_std)
+            raw = self.clip_features.get(query.frames, idx)
+            feats = normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std)
             t2 = time.process_time()
             timings["read"] = timings.get("read", 0.0) + t1 - t
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1
@@ -419,6 +425,7 @@ class EagleLocalizer:
                 blurred = bool(blur[fno]) if fno < blur.size else False
                 self.update_memory(feats[j : j + 1], out, fno, blurred, float(verify[i]))
                 timings["update"] = timings.get("update", 0.0) + time.process_time() - t3
+            start += len(idx)
             if progress is not None:
                 progress(len(idx))
         timings["update_amm"] = self.update_times["amm"]

@@ -29,10 +29,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from eagle_cli.config import BackboneConfig
-from eagle_cli.errors import DependencyError, InputError, Problem
-
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
+from eagle_cli.errors import DependencyError
+from eagle_cli.model.backbones.weights import IMAGENET_MEAN, IMAGENET_STD, check_state_dict, read_state_dict
 
 
 @dataclass(frozen=True)
@@ -150,43 +148,6 @@ class DinoViT(nn.Module):
         return x.transpose(1, 2).reshape(b, -1, h // p, w // p)
 
 
-def _unwrap_state_dict(obj: object) -> dict[str, torch.Tensor] | None:
-    """The official files are a bare state dict; accept the common {'model'|'state_dict'|...: sd} wraps."""
-    if isinstance(obj, dict) and obj and all(isinstance(v, torch.Tensor) for v in obj.values()):
-        return obj  # type: ignore[return-value]
-    if isinstance(obj, dict):
-        for key in ("model", "state_dict", "teacher"):
-            inner = obj.get(key)
-            if isinstance(inner, dict):
-                sd = _unwrap_state_dict(inner)
-                if sd is not None:
-                    return sd
-    return None
-
-
-def check_state_dict(model: nn.Module, sd: dict[str, torch.Tensor], source: str) -> None:
-    """InputError listing every missing, unexpected and shape-mismatched key."""
-    expected = model.state_dict()
-    problems: list[Problem] = []
-    for k in sorted(set(expected) - set(sd)):
-        problems.append(Problem(source, k, f"tensor {tuple(expected[k].shape)}", "missing key"))
-    for k in sorted(set(sd) - set(expected)):
-        problems.append(
-            Problem(source, k, "no such key in the DINOv2 ViT", f"unexpected key {tuple(sd[k].shape)}")
-        )
-    for k in sorted(set(sd) & set(expected)):
-        if tuple(sd[k].shape) != tuple(expected[k].shape):
-            problems.append(
-                Problem(source, k, f"shape {tuple(expected[k].shape)}", f"shape {tuple(sd[k].shape)}")
-            )
-    if problems:
-        raise InputError(
-            f"{source}: not a {type(model).__name__} checkpoint in the official DINOv2 format "
-            f"({len(problems)} key problem(s))",
-            problems,
-        )
-
-
 def load_dinov2(name: str, weights: str | Path | None, spec: ViTSpec | None = None) -> DinoViT:
     """Build `name` (dinov2_vits14 | dinov2_vitb14) and load the local official checkpoint `weights`."""
     spec = spec or SPECS[name]
@@ -201,18 +162,9 @@ def load_dinov2(name: str, weights: str | Path | None, spec: ViTSpec | None = No
         raise DependencyError(
             f"{path}: DINOv2 weights not found (expected the official file {spec.checkpoint})"
         )
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
-        raise InputError(f"{path}: cannot read as a torch checkpoint ({type(exc).__name__}: {exc})") from None
-    sd = _unwrap_state_dict(obj)
-    if sd is None:
-        raise InputError(
-            f"{path}: expected a state dict of tensors (official {spec.checkpoint}), found "
-            f"{type(obj).__name__}"
-        )
+    sd = read_state_dict(path, f"official {spec.checkpoint}")
     model = DinoViT(spec)
-    check_state_dict(model, sd, str(path))
+    check_state_dict(model, sd, str(path), "DinoViT in the official DINOv2 format")
     model.load_state_dict(sd, strict=True)
     return model.eval()
 

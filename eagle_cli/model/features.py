@@ -1,0 +1,92 @@
+"""Per-clip backbone features: computed once per clip frame and served to every query of that clip.
+
+Ego4D clips hold several query sets over the same frames, and each query scans [0, query_frame). The
+frozen backbone's output does not depend on the query, so `ClipFeatures` computes it in blocks of
+`block` consecutive frames aligned to the clip timeline (frames [k*block, (k+1)*block) clipped to the
+clip) and keeps the blocks in memory, least recently used first out, within `max_bytes`.
+
+Every block is always computed as the same batch of frames, so a block served from memory is bit-identical
+to a recomputed one. The store belongs to one localizer (one backbone and config) and one frame source at a
+time: a new source (the next clip) empties it, so features never outlive the frames they came from.
+Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s8 at 448: 32 x 56 x 56 x 4 = 401 KB).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from eagle_cli.model.api import Backbone, FrameSource
+
+
+def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
+    """(n, S, S, 3) uint8 RGB -> (n, 3, S, S) float32 in [0, 1]."""
+    arr = np.ascontiguousarray(frames if frames.ndim == 4 else frames[None])
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def aligned_batches(order: Sequence[int], block: int) -> list[list[int]]:
+    """Split a scan order (consecutive frames, ascending or descending) into runs that each lie inside one
+    aligned block [k*block, (k+1)*block), keeping the order: [9, 8, 7, 6] with block 4 -> [[9, 8], [7, 6]]."""
+    out: list[list[int]] = []
+    for f in order:
+        if out and out[-1][-1] // block == f // block:
+            out[-1].append(f)
+        else:
+            out.append([f])
+    return out
+
+
+class ClipFeatures:
+    """Raw backbone features of one frame source, by aligned blocks, LRU within `max_bytes` (0 = keep none:
+    every request recomputes, which is how the reuse is checked against recomputation)."""
+
+    def __init__(self, backbone: Backbone, block: int, max_bytes: int) -> None:
+        self.backbone = backbone
+        self.block = max(1, int(block))
+        self.max_bytes = max(0, int(max_bytes))
+        self._source: FrameSource | None = None
+        self._blocks: OrderedDict[int, torch.Tensor] = OrderedDict()
+        self._bytes = 0
+        self.computed_frames = 0  # frames run through the backbone (for the timings)
+
+    def _reset(self, source: FrameSource) -> None:
+        self._source = source  # held, so its identity cannot be reused by another object
+        self._blocks.clear()
+        self._bytes = 0
+
+    @torch.no_grad()
+    def _block(self, source: FrameSource, k: int) -> torch.Tensor:
+        """(n, C, h, w) features of block k (n = block, fewer at the clip's end)."""
+        hit = self._blocks.get(k)
+        if hit is not None:
+            self._blocks.move_to_end(k)
+            return hit
+        lo, hi = k * self.block, min((k + 1) * self.block, int(source.num_frames))
+        feats = self.backbone(frames_to_tensor(source.frames(list(range(lo, hi))))).float().cpu()
+        self.computed_frames += hi - lo
+        size = feats.element_size() * feats.nelement()
+        if size <= self.max_bytes:
+            while self._blocks and self._bytes + size > self.max_bytes:
+                _, old = self._blocks.popitem(last=False)
+                self._bytes -= old.element_size() * old.nelement()
+            self._blocks[k] = feats
+            self._bytes += size
+        return feats
+
+    def get(self, source: FrameSource, idx: Sequence[int]) -> torch.Tensor:
+        """(len(idx), C, h, w) raw features of frames `idx` of `source`, in the order given."""
+        if source is not self._source:
+            self._reset(source)
+        n = int(source.num_frames)
+        for i in idx:
+            if not 0 <= int(i) < n:
+                raise IndexError(f"frame {int(i)} out of range 0..{n - 1}")
+        rows = []
+        for i in idx:
+            k, j = divmod(int(i), self.block)
+            rows.append(self._block(source, k)[j])
+        return torch.stack(rows)
