@@ -43,7 +43,10 @@ VARIANTS: dict[str, list[str]] = {
     "s_conf_0.8": ["amm.admit_conf=0.8"],
     "single_candidate": ["fusion.candidates=1"],
     "no_verify_gate": ["amm.admit_verify=0"],
-    "template": ["method=template"],
+    "no_verification": ["fusion.score=s_conf"],  # no v at all: s_conf ranks, and the v gate is off
+    "eagle_fhog": ["backbone.name=fhog"],  # the weight-free backbone
+    "template_features": ["method=template", "template.features=backbone"],  # same features as EAGLE
+    "template": ["method=template"],  # pixel NCC
 }
 # variants that change only the temporal ranking or the post-processing of the base variant's per-frame
 # detections (boxes, s_conf, v; the candidate each frame keeps and what the memories learn are the base
@@ -55,7 +58,7 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "no_crop_exclusion": ("eagle", "scores", ["postprocess.crop_exclusion=-1"]),
     "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
 }
-QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template"]
+QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
 
@@ -153,7 +156,8 @@ def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides
 
 
 def backbone_rows(quick: bool) -> list[dict]:
-    """CPU ms per 448x448 frame of the weight-free backbone, one torch thread, batches of 1 and 8."""
+    """CPU ms per 448x448 frame of each shipped backbone (fhog; mobilenetv2 at each tap), one torch
+    thread, batches of 1 and 8."""
     import time
 
     import cv2
@@ -165,22 +169,27 @@ def backbone_rows(quick: bool) -> list[dict]:
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    bb = build_backbone(BackboneConfig(name="fhog"))
     rng = np.random.default_rng(0)
     base = cv2.resize(rng.uniform(0, 1, (28, 28, 3)).astype(np.float32), (448, 448))
     img = np.clip(base + rng.normal(0, 0.05, base.shape), 0, 1).astype(np.float32)
     rows = []
     reps = 5 if quick else 20
-    for b in (1, 8):
-        x = torch.from_numpy(np.repeat(img[None], b, 0)).permute(0, 3, 1, 2).contiguous()
-        w0 = time.process_time()
-        while time.process_time() - w0 < 1.0:  # short warm-ups left the first timed loop ~50% slow
-            bb(x)
-        t0 = time.process_time()
-        for _ in range(reps):
-            bb(x)
-        ms = 1e3 * (time.process_time() - t0) / (reps * b)
-        rows.append({"bench": BENCH, "metric": f"fhog.cpu_ms_per_frame.batch{b}", "value": ms, "unit": "ms"})
+    backbones = {"fhog": BackboneConfig(name="fhog")}
+    for taps in ("s8", "s16", "s8+s16", "s4+s8"):
+        backbones[f"mobilenetv2_{taps}"] = BackboneConfig(name="mobilenetv2", mobilenet_taps=taps)
+    for name, bcfg in backbones.items():
+        bb = build_backbone(bcfg)
+        for b in (1, 8):
+            x = torch.from_numpy(np.repeat(img[None], b, 0)).permute(0, 3, 1, 2).contiguous()
+            w0 = time.process_time()
+            while time.process_time() - w0 < 1.0:  # short warm-ups left the first timed loop ~50% slow
+                bb(x)
+            t0 = time.process_time()
+            for _ in range(reps):
+                bb(x)
+            ms = 1e3 * (time.process_time() - t0) / (reps * b)
+            metric = f"{name}.cpu_ms_per_frame.batch{b}"
+            rows.append({"bench": BENCH, "metric": metric, "value": ms, "unit": "ms"})
     return rows
 
 
