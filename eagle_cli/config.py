@@ -12,25 +12,26 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from eagle_cli.errors import InputError, Problem
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class PreprocessConfig(_Section):
-    size: int = Field(448, description="letterbox side S (paper: 448)")
-    blur_window: int = Field(100, description="rolling window (frames) for the blur rule (paper: 100)")
+    size: int = Field(448, ge=16, le=8192, description="letterbox side S (paper: 448)")
+    blur_window: int = Field(100, ge=1, description="rolling window (frames) for the blur rule (paper: 100)")
     blur_ratio: float = Field(
-        0.35, description="flag a frame blurred if its Laplacian variance < ratio * window median"
+        0.35, ge=0.0, description="flag a frame blurred if its Laplacian variance < ratio * window median"
     )
     blur_abs_threshold: float = Field(
-        0.0, description="also flag frames whose Laplacian variance is below this absolute value (0 = off)"
+        0.0, ge=0.0,
+        description="also flag frames whose Laplacian variance is below this absolute value (0 = off)",
     )
-    jpeg_quality: int = Field(90, description="JPEG quality of cached 448 frames")
+    jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality of cached 448 frames")
 
 
 class BackboneConfig(_Section):
@@ -201,14 +202,17 @@ class ScheduleConfig(_Section):
 
 
 class PostprocessConfig(_Section):
-    median_window: int = Field(5, description="median filter length (odd; 1 = off)")
+    median_window: int = Field(5, ge=1, description="median filter length (odd; 1 = off)")
     median_edge: Literal["nearest", "reflect", "zeros"] = Field(
         "nearest", description="median-filter padding; 'zeros' = scipy.signal.medfilt (VQLoC)"
     )
-    peak_ratio: float = Field(0.8, description="keep peaks above ratio * max")
-    window_ratio: float = Field(0.7, description="grow the window while score >= ratio * peak")
+    peak_ratio: float = Field(0.8, ge=0.0, le=1.0, description="keep peaks above ratio * max")
+    window_ratio: float = Field(
+        0.7, ge=0.0, le=1.0, description="grow the window while score >= ratio * peak"
+    )
     crop_exclusion: int = Field(
         10,
+        ge=-1,
         description="frames within this distance of the visual-crop frame do not set the max of the "
         "peak_ratio rule (the crop's own occurrence matches trivially); they stay candidates (-1 = off)",
     )
@@ -218,13 +222,22 @@ class PostprocessConfig(_Section):
         "window to the run of valid boxes around the peak ('shrink')",
     )
 
+    @field_validator("median_window")
+    @classmethod
+    def _odd_window(cls, v: int) -> int:  # an even median has no centre frame
+        if v % 2 == 0:
+            raise ValueError(f"median_window must be odd, got {v}")
+        return v
+
 
 class TemplateConfig(_Section):
     scales: tuple[float, ...] = Field(
         (0.5, 0.71, 1.0, 1.41, 2.0), description="template scales relative to the crop box size"
     )
-    work_size: int = Field(224, description="frames are matched at this side (448 frames are downscaled)")
-    min_side: int = Field(6, description="skip scales whose template side drops below this (pixels)")
+    work_size: int = Field(
+        224, ge=16, description="frames are matched at this side (448 frames are downscaled)"
+    )
+    min_side: int = Field(6, ge=1, description="skip scales whose template side drops below this (pixels)")
     color: bool = Field(True, description="match RGB (True) or grey (False)")
     score_floor: float = Field(
         0.0, description="score = clip((ncc - floor) / (1 - floor), 0, 1); 0 measured best on synth"
@@ -234,8 +247,10 @@ class TemplateConfig(_Section):
 class RunnerConfig(_Section):
     """Runtime options of `eagle predict vq2d`; they do not change results (not in the config hash)."""
 
-    workers: int = Field(1, description="processes over queries (each sets torch threads to 1)")
-    torch_threads: int = Field(0, description="torch threads in a single-process run (0 = torch default)")
+    workers: int = Field(1, ge=1, description="processes over queries (each sets torch threads to 1)")
+    torch_threads: int = Field(
+        0, ge=0, description="torch threads in a single-process run (0 = torch default)"
+    )
 
 
 class VQ3DConfig(_Section):
@@ -410,7 +425,10 @@ class EagleConfig(_Section):
                 node = node[p]
             if parts[-1] not in node:
                 raise InputError(f"--set {item!r}: unknown config key {key!r}")
-            node[parts[-1]] = yaml.safe_load(raw)
+            try:
+                node[parts[-1]] = yaml.safe_load(raw)
+            except yaml.YAMLError as exc:
+                raise InputError(f"--set {item!r}: value is not a YAML scalar or list ({exc})") from None
         return EagleConfig.from_dict(data, source="--set")
 
     def to_json(self) -> str:

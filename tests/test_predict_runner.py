@@ -12,6 +12,7 @@ import pytest
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
+from eagle_cli.inputs import Interrupted
 from eagle_cli.geometry.letterbox import make_letterbox
 from eagle_cli.model.api import LocalizationResult
 from eagle_cli.model.runner import (
@@ -139,8 +140,9 @@ def test_resume_after_a_crash_recomputes_nothing_done(tiny, tmp_path):
     out = tmp_path / "pred.json"
     cfg = EagleConfig(method="template")
     ann, cache = tiny / "vq_val.json", tiny / "cache"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match="1 of 4 query records are saved") as err:
         predict_vq2d(ann, cache, out, cfg, show_progress=False, stop_after=1)
+    assert err.value.exit_code == 130 and "Rerun the same command to resume" in err.value.message
     assert not out.exists()
     specs = _specs(tiny)
     first = record_path(out, specs[0])

@@ -8,6 +8,7 @@ import sys
 import typer
 
 from eagle_cli.errors import EagleError
+from eagle_cli.inputs import Interrupted
 
 try:  # typer >= 0.29 vendors click
     from typer._click.exceptions import ClickException, NoArgsIsHelpError
@@ -40,6 +41,9 @@ def run_cli(argv: list[str] | None = None) -> int:
     """Run the CLI and return its exit code; user errors are printed, never raised."""
     try:
         rv = app(args=argv, prog_name="eagle", standalone_mode=False)
+    except Interrupted as exc:  # not an error of the user's: say what was kept and how to resume
+        print(exc.render(), file=sys.stderr)
+        return exc.exit_code
     except EagleError as exc:
         print(f"error: {exc.render()}", file=sys.stderr)
         return exc.exit_code

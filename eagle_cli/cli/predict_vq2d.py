@@ -32,12 +32,24 @@ def predict_vq2d_cmd(
         bool, typer.Option("--overwrite", help="replace a finished PRED.json, recompute")
     ] = False,
     limit: Annotated[int | None, typer.Option(help="only the first N valid query sets")] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="a query set that cannot run is an error, not skipped")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
 ) -> None:
     """Localize every valid visual query: resumable per-query records + a challenge-format file."""
+    from eagle_cli import inputs
     from eagle_cli.config import EagleConfig
     from eagle_cli.model.runner import predict_vq2d
 
+    inputs.raise_problems(
+        inputs.check_int("--workers", workers, 1)
+        + inputs.check_int("--limit", limit, 0)
+        + inputs.check_device("--device", device)
+        + inputs.check_input_file("--annotations", annotations)
+        + inputs.check_input_file("--config", config)
+        + inputs.check_output("--out", out, "file")
+    )
     cfg = EagleConfig.from_file(config) if config else EagleConfig()
     cfg = cfg.with_overrides(list(set_ or []))
     flags = {
@@ -55,10 +67,13 @@ def predict_vq2d_cmd(
     if method is not None:
         data["method"] = method
     cfg = EagleConfig.from_dict(data, source="command line")
-    s = predict_vq2d(annotations, cache, out, cfg, overwrite=overwrite, limit=limit, show_progress=not quiet)
+    with inputs.second_interrupt_exits():
+        s = predict_vq2d(annotations, cache, out, cfg, overwrite=overwrite, limit=limit,
+                         show_progress=not quiet, strict=strict)
+    skipped = f", {s.skipped} skipped (see the warnings)" if s.skipped else ""
     typer.echo(
         f"wrote {s.out}: {s.num_queries} queries ({s.computed} computed, {s.reused} reused from "
-        f"{s.out}.queries/), {s.frames} frames in {s.seconds:.1f} s "
+        f"{s.out}.queries/{skipped}), {s.frames} frames in {s.seconds:.1f} s "
         f"({s.frames_per_second:.1f} frames/s wall, {s.frames_per_cpu_second:.1f} per CPU-second), "
         f"config {s.config_hash}"
     )

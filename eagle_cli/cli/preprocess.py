@@ -33,9 +33,19 @@ def preprocess(
     """Decode clips, letterbox to SxS, score blur, cut visual crops, into a resumable frame cache."""
     from rich.console import Console
 
+    from eagle_cli import inputs
     from eagle_cli.config import EagleConfig
     from eagle_cli.preprocess.batch import preprocess_annotations, summary_table
 
+    inputs.raise_problems(
+        inputs.check_int("--workers", workers, 0)
+        + inputs.check_int("--size", size, 16)
+        + inputs.check_int("--blur-window", blur_window, 1)
+        + inputs.check_finite("--time-offset", time_offset)
+        + inputs.check_input_file("--annotations", annotations)
+        + inputs.check_input_folder("--clips", clips)
+        + inputs.check_output("--out", out, "folder")
+    )
     cfg = EagleConfig.from_file(config) if config else EagleConfig()
     overrides = list(set_ or [])
     if size is not None:
@@ -45,9 +55,14 @@ def preprocess(
     if overrides:
         cfg = cfg.with_overrides(overrides)
     console = Console(stderr=True)
-    summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
-                                     time_offset, console, show_progress=not quiet)
+    with inputs.second_interrupt_exits():
+        summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
+                                         time_offset, console, show_progress=not quiet)
     Console().print(summary_table(summary))
     if summary.interrupted:
-        return 130
+        saved = sum(r.status in ("done", "skipped") for r in summary.results)
+        raise inputs.Interrupted(
+            f"interrupted: {saved} of {len(summary.results)} clip(s) are finished in {out}; the clips in "
+            "flight were dropped. Rerun the same command to resume (finished clips are skipped)."
+        )
     return 1 if summary.failed or summary.stopped_early else 0

@@ -3,7 +3,8 @@
 For `--out PRED.json`:
 - `PRED.json.queries/<clip_uid>/<annotation_index>_<qset_id>.json`: one record per valid query set
   (docs/CONTRACTS.md "2D model"), written atomically as soon as the query is done. A rerun skips
-  every query whose record exists with the same config hash, so a crashed run resumes.
+  every query whose record exists with the same inputs hash (its annotation fields, its clip cache's
+  fingerprint and the config hash: eagle_cli/model/record_keys.py), so a crashed run resumes.
 - `PRED.json.config.json`: the full config of the run (and its hash).
 - `PRED.json`: the challenge file, written last: `version` copied from the annotations, `challenge`
   "ego4d_vq2d_challenge", videos / clips / annotations in the annotations' order (the official scorer
@@ -18,6 +19,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -37,7 +39,9 @@ from eagle_cli.geometry.letterbox import (
 )
 from eagle_cli.model.api import LocalizationResult, Localizer, QueryInput
 from eagle_cli.model.postprocess import fill_window_boxes, select_response_window
+from eagle_cli.model.record_keys import INPUTS_FIELD, query_inputs_hash
 from eagle_cli.utils.io import atomic_write_json, read_json, refuse_overwrite
+from eagle_cli.utils.pools import abort_pool, ignore_sigint
 
 CHALLENGE = "ego4d_vq2d_challenge"
 
@@ -97,8 +101,9 @@ def record_path(out: Path, spec: QuerySpec) -> Path:
     return queries_dir(out) / spec.clip_uid / f"{spec.annotation_index}_{spec.qset_id}.json"
 
 
-def load_record(path: Path, chash: str) -> dict[str, Any] | None:
-    """The record at `path` if it is complete and was made with config hash `chash`."""
+def load_record(path: Path, chash: str, inputs_hash: str | None = None) -> dict[str, Any] | None:
+    """The record at `path` if it is complete and was made with config hash `chash` (and, when given,
+    from the inputs whose key is `inputs_hash`)."""
     if not path.is_file():
         return None
     try:
@@ -106,6 +111,8 @@ def load_record(path: Path, chash: str) -> dict[str, Any] | None:
     except (json.JSONDecodeError, UnicodeDecodeError, OSError):
         return None
     if not isinstance(rec, dict) or rec.get("config_hash") != chash or "response_track" not in rec:
+        return None
+    if inputs_hash is not None and rec.get(INPUTS_FIELD) != inputs_hash:
         return None
     return rec
 
@@ -310,6 +317,7 @@ class QueryWorker:
                 "total_wall": time.perf_counter() - w0,
             },
         )
+        rec[INPUTS_FIELD] = query_inputs_hash(spec, cache.fingerprint, self.chash)
         atomic_write_json(record_path(self.out, spec), rec)
         return spec.key, len(rec["frames"]), time.perf_counter() - w0
 
@@ -321,6 +329,7 @@ def _worker_init(cfg_json: str, cache_dir: str, out: str, chash: str, source: st
     import torch
 
     global _WORKER
+    ignore_sigint()
     torch.set_num_threads(1)
     _WORKER = QueryWorker(
         EagleConfig.model_validate_json(cfg_json), Path(cache_dir), Path(out), chash, source
@@ -384,6 +393,7 @@ class PredictSummary:
     seconds: float  # wall clock of the computed queries
     cpu_seconds: float  # CPU seconds of the computed queries, summed over workers
     config_hash: str
+    skipped: int = 0  # query sets that cannot run on the cache (warned about, empty tracks)
 
     @property
     def frames_per_second(self) -> float:
@@ -404,37 +414,64 @@ def predict_vq2d(
     limit: int | None = None,
     show_progress: bool = True,
     stop_after: int | None = None,
+    strict: bool = False,
 ) -> PredictSummary:
     """Run the 2D localizer over every valid query set; see the module docstring for the files.
 
-    `stop_after` (tests: a simulated crash) raises KeyboardInterrupt after that many new queries.
+    Every input is checked before any query runs (eagle_cli/model/query_checks.py): a query set that
+    cannot run on the cache is skipped with a warning and gets an empty track (`strict`: an error).
+    `stop_after` (tests: a simulated crash) interrupts the run after that many new queries.
     """
     import data_schemas
+    from eagle_cli import inputs
+    from eagle_cli.model.query_checks import check_queries
 
     ann_path, cache_dir, out = Path(annotations_path), Path(cache_dir), Path(out)
+    inputs.raise_problems(
+        inputs.check_int("--limit", limit, 0)
+        + inputs.check_device("--device", cfg.backbone.device)
+        + inputs.check_output("--out", out, "file")
+    )
     refuse_overwrite(out, overwrite)
     annotations = read_json(ann_path)
     data_schemas.check(annotations, "vq2d_annotations", str(ann_path))
     specs = list(iter_query_specs(annotations))
     if limit is not None:
         specs = specs[: max(0, limit)]
-    check_caches(specs, cache_dir)
     chash = config_hash(cfg)
+    checked = check_queries(specs, cache_dir, str(ann_path), chash)
+    if checked.skipped and (strict or not checked.usable):
+        why = "--strict" if strict else "no query set left to run"
+        raise InputError(
+            f"{ann_path}: {len(checked.skipped)} query set(s) cannot run on the frame cache ({why})",
+            [p for _, p in checked.skipped],
+        )
+    for s, p in checked.skipped:
+        print(f"warning: skipping query {s.key}: {p}", file=sys.stderr)
     if overwrite and queries_dir(out).exists():
         shutil.rmtree(queries_dir(out))
     atomic_write_json(
         Path(f"{out}.config.json"), {"config_hash": chash, "config": cfg.model_dump(mode="json")}, indent=2
     )
-    todo = [s for s in specs if load_record(record_path(out, s), chash) is None]
-    reused = len(specs) - len(todo)
+    run = checked.usable
+    todo = [s for s in run if load_record(record_path(out, s), chash, checked.inputs_hash[s.key]) is None]
+    reused = len(run) - len(todo)
     t0 = time.perf_counter()
-    frames_done = _run_queries(todo, cfg, cache_dir, out, chash, str(ann_path), show_progress, stop_after)
+    try:
+        frames_done = _run_queries(todo, cfg, cache_dir, out, chash, str(ann_path), show_progress, stop_after)
+    except KeyboardInterrupt:
+        keys = checked.inputs_hash
+        saved = sum(load_record(record_path(out, s), chash, keys[s.key]) is not None for s in run)
+        raise inputs.Interrupted(
+            f"interrupted: {saved} of {len(run)} query records are saved under {queries_dir(out)}/ "
+            f"(no {out.name} written yet). Rerun the same command to resume: saved queries are reused."
+        ) from None
     seconds = time.perf_counter() - t0
     tracks: dict[str, dict[str, Any]] = {}
     todo_keys = {s.key for s in todo}
     cpu = 0.0
-    for s in specs:
-        rec = load_record(record_path(out, s), chash)
+    for s in run:
+        rec = load_record(record_path(out, s), chash, checked.inputs_hash[s.key])
         if rec is None:
             raise InputError(
                 f"{record_path(out, s)}: record missing after the run (disk full or a worker died?)"
@@ -443,7 +480,9 @@ def predict_vq2d(
         if s.key in todo_keys:
             cpu += float(rec.get("timings", {}).get("total_cpu", 0.0))
     atomic_write_json(out, build_predictions(annotations, tracks))
-    return PredictSummary(out, len(specs), len(todo), reused, frames_done, seconds, cpu, chash)
+    return PredictSummary(
+        out, len(specs), len(todo), reused, frames_done, seconds, cpu, chash, len(checked.skipped)
+    )
 
 
 def _run_queries(
@@ -504,8 +543,12 @@ def _run_queries(
                 initargs=(cfg.model_dump_json(), str(cache_dir), str(out), chash, source),
             ) as pool:
                 futures = [pool.submit(_worker_run, s) for s in todo]
-                for fut in as_completed(futures):
-                    _, n, _ = fut.result()
-                    on_frames(n)
-                    bar.update(qtask, advance=1)
+                try:
+                    for fut in as_completed(futures):
+                        _, n, _ = fut.result()
+                        on_frames(n)
+                        bar.update(qtask, advance=1)
+                except BaseException:  # Ctrl-C or a failed query: do not run the queued rest first
+                    abort_pool(pool, futures)
+                    raise
     return frames_done

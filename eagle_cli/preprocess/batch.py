@@ -9,9 +9,11 @@ removed now or by the next run).
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import queue
+import signal
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -74,6 +76,7 @@ class _RateColumn(ProgressColumn):
 
 def _init_worker(q: Any) -> None:
     global _progress_queue
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and terminates the pool
     _progress_queue = q
 
 
@@ -105,8 +108,13 @@ def preprocess_annotations(
         raise InputError(f"{clips_dir}: --clips must be a folder of <clip_uid>.mp4 videos")
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: --out must be a folder")
+    if not math.isfinite(time_offset_s):
+        raise InputError(f"--time-offset: expected a finite number of seconds, found {time_offset_s}")
     jobs = clip_jobs_from_annotations(read_json(annotations), str(annotations))
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the cache folder ({exc.strerror or exc})") from None
     for job in jobs:
         remove_stale_partials(out, job.clip_uid)
     return run_jobs(jobs, clips_dir, out, cfg, workers, strict, time_offset_s, console, show_progress)

@@ -2,7 +2,9 @@
 
 Layout of one finished clip, `CACHE/<clip_uid>/`:
 
-    meta.json          self-description (see `ClipCacheWriter.finish`), `format_version`
+    meta.json          self-description (see `ClipCacheWriter.finish`), `format_version`, and
+                       `fingerprint`: one hash of the source bytes, the settings and the stored data,
+                       which every consumer's resume key includes
     frames.bin         the letterboxed S x S frames as baseline JPEGs, concatenated in frame order
     frames.idx.npy     (num_frames + 1,) int64 byte offsets: frame i = frames.bin[idx[i]:idx[i+1]]
     crops/<ai>_<qset_id>.png   visual crops at original resolution (lossless)
@@ -13,6 +15,7 @@ once complete, so a folder under the final name is always a finished clip.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import mmap
 import os
@@ -29,11 +32,85 @@ from eagle_cli.geometry.letterbox import Letterbox
 from eagle_cli.utils.io import atomic_write_json
 
 FORMAT_NAME = "eagle-frame-cache"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: meta.json has the fingerprint and the hashes of frames.bin and the crops
 META = "meta.json"
 FRAMES = "frames.bin"
 INDEX = "frames.idx.npy"
 CROPS = "crops"
+HASH = "blake2b-256"
+REPAIR = "rerun `eagle preprocess` to rebuild it"
+
+
+def bytes_hash(data: bytes | memoryview) -> str:
+    return f"{HASH}:{hashlib.blake2b(data, digest_size=32).hexdigest()}"
+
+
+def fingerprint_of(meta: dict[str, Any]) -> str:
+    """Identity of a finished clip: what it was made from (source hash, settings) and what it holds."""
+    parts = {
+        "source": meta["source"]["hash"],
+        "params": meta["params"],
+        "frames": meta["frames"]["hash"],
+        "crops": {k: v["hash"] for k, v in sorted(meta["visual_crops"].items())},
+    }
+    return bytes_hash(json.dumps(parts, sort_keys=True).encode())
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def meta_problems(meta: Any) -> list[str]:
+    """What is wrong with the shape of a meta.json (empty list: readable by `ClipCache`)."""
+    if not isinstance(meta, dict):
+        return [f"expected a JSON object, found {type(meta).__name__}"]
+    if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
+        return [f"expected {FORMAT_NAME} format_version {FORMAT_VERSION}, found {meta.get('format')!r} "
+                f"version {meta.get('format_version')!r}"]
+    out: list[str] = []
+    n = meta.get("num_frames")
+    checks = {
+        "clip_uid": isinstance(meta.get("clip_uid"), str),
+        "num_frames": _is_int(n) and n >= 0,
+        "fps": _is_num(meta.get("fps")) and meta["fps"] > 0,
+        "original_size": isinstance(meta.get("original_size"), list) and len(meta["original_size"]) == 2
+        and all(_is_int(v) and v > 0 for v in meta["original_size"]),
+        "fingerprint": isinstance(meta.get("fingerprint"), str),
+        "source.hash": isinstance(meta.get("source"), dict) and isinstance(meta["source"].get("hash"), str),
+        "params": isinstance(meta.get("params"), dict),
+        "frames.hash": isinstance(meta.get("frames"), dict) and isinstance(meta["frames"].get("hash"), str),
+    }
+    out += [f"{k}: missing or of the wrong type" for k, ok in checks.items() if not ok]
+    lb = meta.get("letterbox")
+    try:
+        Letterbox.from_dict(lb)  # type: ignore[arg-type]
+    except (TypeError, KeyError, ValueError):
+        out.append("letterbox: missing or incomplete")
+    blur = meta.get("blur")
+    for k in ("scores", "flags"):
+        v = blur.get(k) if isinstance(blur, dict) else None
+        if not isinstance(v, list) or (_is_int(n) and len(v) != n):
+            out.append(f"blur.{k}: expected a list of num_frames values")
+    crops = meta.get("visual_crops")
+    if not isinstance(crops, dict):
+        out.append("visual_crops: expected an object")
+        return out
+    for key, c in crops.items():
+        ok = (
+            isinstance(c, dict) and isinstance(c.get("file"), str) and isinstance(c.get("hash"), str)
+            and _is_int(c.get("frame_number")) and isinstance(c.get("box_xyxy"), list)
+            and len(c["box_xyxy"]) == 4 and all(_is_num(v) for v in c["box_xyxy"])
+            and isinstance(c.get("crop_origin_xy"), list)
+        )
+        if not ok:
+            out.append(f"visual_crops[{key!r}]: missing file, hash, frame_number or box_xyxy")
+    if not out and meta["fingerprint"] != fingerprint_of(meta):
+        out.append("fingerprint: does not match the recorded hashes and settings")
+    return out
 
 
 def crop_key(annotation_index: int, qset_id: str | int) -> str:
@@ -95,27 +172,52 @@ class ClipCache:
             raise InputError(f"{root}: no {META}; not a finished frame-cache clip (rerun `eagle preprocess`)")
         try:
             meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"{meta_path}: corrupt meta.json ({exc})") from None
-        if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+            raise InputError(f"{meta_path}: clip {clip_uid!r}: corrupt meta.json ({exc}); {REPAIR}") from None
+        problems = meta_problems(meta)
+        if not problems and meta["clip_uid"] != clip_uid:
+            problems = [f"clip_uid: expected {clip_uid!r}, found {meta['clip_uid']!r}"]
+        if problems:
             raise InputError(
-                f"{meta_path}: expected {FORMAT_NAME} format_version {FORMAT_VERSION}, found "
-                f"{meta.get('format')!r} version {meta.get('format_version')!r}; rerun `eagle preprocess`"
+                f"{meta_path}: clip {clip_uid!r}: damaged meta.json ({'; '.join(problems[:5])}); {REPAIR}"
             )
         n = int(meta["num_frames"])
         try:
-            offsets = np.load(root / INDEX)
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{root / INDEX}: cannot read frame index ({exc})") from None
+            offsets = np.load(root / INDEX, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputError(f"{root / INDEX}: clip {clip_uid!r}: cannot read the frame index ({exc}); "
+                             f"{REPAIR}") from None
         size = (root / FRAMES).stat().st_size if (root / FRAMES).is_file() else -1
-        ok = offsets.shape == (n + 1,) and offsets[0] == 0 and offsets[-1] == size
+        ok = (offsets.dtype.kind in "iu" and offsets.shape == (n + 1,) and offsets[0] == 0
+              and offsets[-1] == size and meta["frames"].get("bytes", size) == size)
         if not ok or np.any(np.diff(offsets) <= 0):
             raise InputError(
-                f"{root}: frame store inconsistent (expected {n} frames and {FRAMES} of "
-                f"{int(offsets[-1]) if offsets.size else '?'} bytes, found index shape {offsets.shape} and "
-                f"{size} bytes); delete the folder and rerun `eagle preprocess`"
+                f"{root}: clip {clip_uid!r}: frame store inconsistent (expected {n} frames and {FRAMES} of "
+                f"{meta['frames'].get('bytes', '?')} bytes, found index shape {offsets.shape} and "
+                f"{size} bytes); {REPAIR}"
             )
         return cls(root, meta, offsets.astype(np.int64))
+
+    @property
+    def fingerprint(self) -> str:
+        return str(self.meta["fingerprint"])
+
+    def verify(self) -> list[str]:
+        """Compare frames.bin and every crop file with the hashes in meta.json (empty list: intact)."""
+        out = []
+        data = self._buffer() if self.num_frames else b""  # an empty file cannot be memory-mapped
+        if bytes_hash(data) != self.meta["frames"]["hash"]:
+            out.append(f"{FRAMES}: contents differ from the hash recorded at preprocess time")
+        for key, c in sorted(self.meta["visual_crops"].items()):
+            path = self.root / c["file"]
+            try:
+                data = path.read_bytes()
+            except OSError:
+                out.append(f"{c['file']}: crop {key} missing or unreadable")
+                continue
+            if bytes_hash(data) != c["hash"]:
+                out.append(f"{c['file']}: crop {key} differs from the hash recorded at preprocess time")
+        return out
 
     def close(self) -> None:
         if self._mm is not None:
@@ -156,7 +258,8 @@ class ClipCache:
         data = np.frombuffer(self.frame_bytes(i), dtype=np.uint8)
         bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
         if bgr is None:
-            raise InputError(f"{self.root / FRAMES}: frame {i} is not a decodable JPEG (cache corrupt)")
+            raise InputError(f"{self.root / FRAMES}: clip {self.clip_uid!r}: frame {i} is not a decodable "
+                             f"JPEG (cache damaged); {REPAIR}")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def frames(self, idx: Sequence[int]) -> np.ndarray:
@@ -199,7 +302,8 @@ class ClipCache:
         path = self.root / info["file"]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
-            raise InputError(f"{path}: visual crop image missing or unreadable (cache corrupt)")
+            raise InputError(f"{path}: clip {self.clip_uid!r}: visual crop image missing or unreadable "
+                             f"(cache damaged); {REPAIR}")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), np.asarray(info["box_xyxy"], dtype=np.float64)
 
 
@@ -220,6 +324,8 @@ class ClipCacheWriter:
         (self.tmp / CROPS).mkdir(parents=True)
         self._fh: BinaryIO | None = open(self.tmp / FRAMES, "wb")  # noqa: SIM115 - closed in finish/abort
         self._offsets: list[int] = [0]
+        self._hash = hashlib.blake2b(digest_size=32)
+        self._crop_hashes: dict[str, str] = {}
         self._params = [int(cv2.IMWRITE_JPEG_QUALITY), self.jpeg_quality]
 
     @property
@@ -233,14 +339,18 @@ class ClipCacheWriter:
             raise RuntimeError("JPEG encoding failed")
         assert self._fh is not None
         self._fh.write(buf.data)
+        self._hash.update(buf.data)
         self._offsets.append(self._offsets[-1] + len(buf))
         return len(buf)
 
     def add_crop_rgb(self, key: str, crop_rgb: np.ndarray) -> str:
         """Write a visual crop (lossless PNG); returns its path relative to the clip folder."""
         rel = f"{CROPS}/{key}.png"
-        if not cv2.imwrite(str(self.tmp / rel), cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2BGR)):
-            raise RuntimeError(f"cannot write {self.tmp / rel}")
+        ok, buf = cv2.imencode(".png", cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2BGR))
+        if not ok:  # pragma: no cover - cv2 fails only on invalid arrays
+            raise RuntimeError(f"cannot encode {self.tmp / rel}")
+        (self.tmp / rel).write_bytes(buf.tobytes())
+        self._crop_hashes[key] = bytes_hash(buf.tobytes())
         return rel
 
     def finish(self, meta: dict[str, Any]) -> Path:
@@ -260,14 +370,21 @@ class ClipCacheWriter:
             "index": INDEX,
             "jpeg_quality": self.jpeg_quality,
             "bytes": self._offsets[-1],
+            "hash": f"{HASH}:{self._hash.hexdigest()}",
         }
+        for key, c in meta.get("visual_crops", {}).items():
+            c["hash"] = self._crop_hashes[key]
+        meta["fingerprint"] = fingerprint_of(meta)
         atomic_write_json(self.tmp / META, meta, indent=1)
         final = self.cache_dir / self.clip_uid
-        if final.exists():  # redo of a changed clip: swap, then drop the old one
+        if final.exists() or final.is_symlink():  # redo of a changed or damaged clip: swap, drop the old
             old = self.cache_dir / f".{self.clip_uid}.old-{os.getpid()}"
             os.replace(final, old)
             os.replace(self.tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
+            if old.is_dir() and not old.is_symlink():
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                old.unlink()
         else:
             os.replace(self.tmp, final)
         return final

@@ -92,14 +92,23 @@ def remove_stale_partials(cache_dir: Path, clip_uid: str) -> None:
         shutil.rmtree(p, ignore_errors=True)
 
 
-def cached_is_current(cache_dir: Path, clip_uid: str, source_hash: str, params: dict[str, Any]) -> bool:
-    meta_path = Path(cache_dir) / clip_uid / cache_mod.META
+def cached_state(cache_dir: Path, clip_uid: str, source_hash: str, params: dict[str, Any]) -> tuple[int, str]:
+    """(num_frames, "") if the cached clip is intact and was made from this source with these settings,
+    else (-1, why not): a damaged clip (meta.json, index, frames or crops) is rebuilt like a stale one."""
+    if not (Path(cache_dir) / clip_uid).exists():
+        return -1, ""
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        cache_mod.ClipCache.open(cache_dir, clip_uid)
-    except (OSError, ValueError, EagleError):
-        return False
-    return meta.get("source", {}).get("hash") == source_hash and meta.get("params") == params
+        with cache_mod.ClipCache.open(cache_dir, clip_uid) as c:
+            if c.meta["source"]["hash"] != source_hash:
+                return -1, "source video changed"
+            if c.meta["params"] != params:
+                return -1, "annotations or settings changed"
+            damage = c.verify()
+            return (-1, f"damaged: {damage[0]}") if damage else (c.num_frames, "")
+    except EagleError as exc:
+        return -1, f"damaged: {exc.message}"
+    except (OSError, ValueError) as exc:
+        return -1, f"damaged: {exc}"
 
 
 def process_clip(
@@ -125,13 +134,14 @@ def process_clip(
             raise ClipError(f"clip {job.clip_uid}: no video file <clips>/{job.clip_uid}.mp4 (or .mkv, ...)")
         src_hash = file_hash(video)
         params = job_params(job, cfg, time_offset_s)
-        if cached_is_current(cache_dir, job.clip_uid, src_hash, params):
-            res.status, res.message = "skipped", "cached, source hash matches"
-            meta = json.loads((cache_dir / job.clip_uid / cache_mod.META).read_text(encoding="utf-8"))
-            res.frames = int(meta["num_frames"])
+        n, why = cached_state(cache_dir, job.clip_uid, src_hash, params)
+        if n >= 0:
+            res.status, res.message, res.frames = "skipped", "cached, source hash matches", n
             return res
         _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
         res.status = "done"
+        if why:
+            res.message = f"rebuilt ({why})"
     except ClipError as exc:
         res.message = exc.render()
     except (OSError, ValueError, RuntimeError) as exc:  # e.g. disk full, undecodable frame data

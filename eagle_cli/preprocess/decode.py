@@ -4,8 +4,8 @@ Two mappings, chosen per file:
 - "index": the stream's rate equals clip_fps (within 1 %), as for the 5 fps clips that the Ego4D
   VQ2D tools cut: clip frame i = the i-th decoded frame.
 - "timestamp": any other rate (e.g. a 30 fps canonical clip): clip frame i is the decoded frame whose
-  presentation time (relative to the first decoded frame, plus `time_offset_s`) is nearest to
-  i / clip_fps; ties go to the earlier frame. Times are exact fractions (pts * time_base).
+  presentation time (relative to the first decoded frame) is nearest to i / clip_fps + time_offset_s;
+  ties go to the earlier frame. Times are exact fractions (pts * time_base).
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def iter_clip_frames(
                 t = Fraction(frame.pts) * frame.time_base
             if t0 is None:
                 t0 = t
-            t = t - t0 + offset
+            t = t - t0 - offset  # source time s matches clip frame i when s - offset = i / clip_fps
             while i <= last_frame and i * period <= t:
                 target = i * period
                 use_prev = prev is not None and (target - prev[2]) <= (t - target)

@@ -1,0 +1,130 @@
+"""Checks that run before any work: command-line options, output paths, and the Ctrl-C policy.
+
+Each check returns `Problem`s (never raises on the first one), so a command can report every bad
+option in one `error:` message; `raise_problems` turns them into the InputError the CLI prints
+with exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from eagle_cli.errors import EagleError, InputError, Problem
+
+OPTIONS = "command line"
+
+
+class Interrupted(EagleError):  # noqa: N818 - not an error: the user asked to stop
+    """Ctrl-C: the message says what was saved and how to resume."""
+
+    exit_code = 130
+
+
+def raise_problems(problems: list[Problem], what: str = "invalid options") -> None:
+    if problems:
+        raise InputError(what, problems)
+
+
+def check_int(option: str, value: int | None, minimum: int) -> list[Problem]:
+    if value is None or value >= minimum:
+        return []
+    return [Problem(OPTIONS, option, f"an integer >= {minimum}", str(value))]
+
+
+def check_finite(option: str, value: float | None) -> list[Problem]:
+    if value is None or math.isfinite(value):
+        return []
+    return [Problem(OPTIONS, option, "a finite number of seconds", str(value))]
+
+
+def check_device(option: str, device: str | None) -> list[Problem]:
+    """'cpu', 'cuda' or 'cuda:N'; CUDA must be available (torch is imported only for cuda)."""
+    if device is None or device == "cpu":
+        return []
+    name, _, index = device.partition(":")
+    if name != "cuda" or (index and not index.isdigit()):
+        return [Problem(OPTIONS, option, "cpu, cuda or cuda:N", repr(device))]
+    import torch
+
+    if not torch.cuda.is_available():
+        return [Problem(OPTIONS, option, "a device this machine has (no CUDA GPU is available)",
+                        repr(device))]
+    if index and int(index) >= torch.cuda.device_count():
+        return [Problem(OPTIONS, option, f"cuda:0..cuda:{torch.cuda.device_count() - 1}", repr(device))]
+    return []
+
+
+def _first_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output(option: str, path: Path, kind: str = "file") -> list[Problem]:
+    """`path` can be written as a `kind` ('file' or 'folder'): an existing file is not a folder and
+    vice versa, the nearest existing parent is a writable folder. Nothing is created."""
+    path = Path(os.path.abspath(path))
+    if kind == "file" and path.is_dir():
+        return [Problem(OPTIONS, option, "a file path", f"{path} is an existing folder")]
+    if kind == "folder" and path.exists() and not path.is_dir():
+        return [Problem(OPTIONS, option, "a folder path", f"{path} is an existing file")]
+    base = path if kind == "folder" and path.is_dir() else _first_existing(path.parent)
+    if not base.is_dir():
+        return [Problem(OPTIONS, option, "a path inside a folder", f"{base} is not a folder")]
+    # os.access says yes to root even on read-only or virtual file systems: try a real file
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".eagle-write-test-", dir=base)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        return [Problem(OPTIONS, option, "a writable location", f"{base}: {exc.strerror or exc}")]
+    return []
+
+
+def check_input_folder(option: str, path: Path) -> list[Problem]:
+    if Path(path).is_dir():
+        return []
+    found = "a file" if Path(path).exists() else "nothing"
+    return [Problem(OPTIONS, option, "an existing folder", f"{found} at {path}")]
+
+
+def check_input_file(option: str, path: Path | None) -> list[Problem]:
+    if path is None or Path(path).is_file():
+        return []
+    found = "a folder" if Path(path).is_dir() else "nothing"
+    return [Problem(OPTIONS, option, "an existing file", f"{found} at {path}")]
+
+
+@contextmanager
+def second_interrupt_exits() -> Iterator[None]:
+    """The first Ctrl-C raises KeyboardInterrupt as usual (the caller saves and reports); a second one,
+    e.g. while worker processes shut down, exits at once with code 130."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def again(signum: int, frame: object) -> None:
+        sys.stderr.write("interrupted again: exiting now\n")
+        sys.stderr.flush()
+        os._exit(130)
+
+    def first(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGINT, again)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, first)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
