@@ -158,7 +158,7 @@ def test_bad_inputs_give_clear_errors(synth: Path, tmp_path: Path, capsys) -> No
         )
         == 2
     )
-    assert "geometry sidecar not found" in capsys.readouterr().err
+    assert "--geometry-dir: expected an existing folder, found nothing" in capsys.readouterr().err
     bad = tmp_path / "bad.npz"
     np.savez(bad, K=np.eye(3), c2w=np.zeros((3, 4, 4)), valid=np.ones(2, bool))
     from eagle_cli.errors import InputError

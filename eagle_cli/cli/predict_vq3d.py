@@ -115,7 +115,10 @@ def predict_vq3d(
         cfg=cfg,
         progress=not quiet,
     )
-    summary = run_vq3d(job)
+    from eagle_cli.inputs import second_interrupt_exits
+
+    with second_interrupt_exits():
+        summary = run_vq3d(job)
     Console(stderr=True).print(
         f"VQ3D: {summary['queries']} queries, {summary['with_pred_3d_vec_world']} with pred_3d_vec_world, "
         f"{summary['with_pred_3d_vec']} with pred_3d_vec, {summary['seconds']:.1f} s -> {summary['out']}"

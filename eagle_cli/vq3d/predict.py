@@ -13,7 +13,9 @@ Outputs (all atomic):
   `pred_3d_vec`), scored directly by `eagle evaluate vq3d --results`;
 - RESULTS.json.details.json: per query, the per-view lift (pixel, depth, tau, 3D point, weights),
   flags and the clip's alignment report;
-- RESULTS.json.parts/<clip_uid>.json: per-clip results, reused on a rerun with the same settings (resume).
+- RESULTS.json.parts/<clip_uid>.json: per-clip results, reused on a rerun with the same settings and the
+  same inputs (resume): the hashes of the four JSON inputs, and of the clip's geometry sidecars, 2D records
+  and frames (`clip_input_hashes`).
 """
 
 from __future__ import annotations
@@ -158,13 +160,54 @@ def build_tasks(
                         continue
                     rec = None
                     if pred2d_path is not None:
-                        rp = record_path(pred2d_path, cuid, t.ai2d, t.qset2d)
-                        if rp.exists():
-                            rec = read_json(rp)
+                        rec = matching_record(record_path(pred2d_path, cuid, t.ai2d, t.qset2d), qpred)
                     t.observations, t.track_score, t.source = observations_from_prediction(qpred, rec)
                     if not t.observations:
                         t.problem = "empty response track"
     return tasks
+
+
+def matching_record(path: Path, qpred: dict) -> dict | None:
+    """The 2D record at `path` if it is readable and was made for this very prediction entry (same
+    response track): a record left from another 2D run must not feed this one's lifting."""
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rec, dict) or rec.get("response_track") != qpred:
+        return None
+    return rec
+
+
+def _file_digest(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    from eagle_cli.preprocess.clip import file_hash
+
+    return file_hash(path)
+
+
+def clip_input_hashes(job: VQ3DJob, clip_uid: str, tasks: list[QueryTask]) -> dict[str, Any]:
+    """Hashes of the per-clip files a part depends on besides the four JSON inputs: geometry sidecars,
+    the 2D records its queries read, and (colmap / vggt) the clip's frames."""
+    from eagle_cli.vq3d.given import sidecar_path
+
+    out: dict[str, Any] = {}
+    for name, d in (("geometry", job.geometry_dir), ("poses", job.poses_dir)):
+        if d is not None:
+            out[name] = _file_digest(sidecar_path(d, clip_uid))
+    out["records"] = {
+        f"{t.ai2d}_{t.qset2d}": _file_digest(record_path(job.vq2d_pred, clip_uid, t.ai2d, t.qset2d))
+        for t in tasks
+        if t.source == "record"
+    }
+    if job.geometry != "given":
+        meta = Path(job.cache) / clip_uid / "meta.json" if job.cache is not None else None
+        if meta is not None and meta.is_file():
+            out["frames"] = _file_digest(meta)  # holds the cache fingerprint
+        elif job.clips_dir is not None:
+            out["frames"] = _file_digest(Path(job.clips_dir) / f"{clip_uid}.mp4")
+    return out
 
 
 def config_hash(cfg: VQ3DConfig, geometry: str, extra: dict) -> str:
@@ -340,10 +383,21 @@ def build_clip_geometry(job: VQ3DJob, clip_uid: str, tasks: list[QueryTask]) -> 
 
 def run_vq3d(job: VQ3DJob) -> dict:
     """Run the whole VQ3D job; returns a summary. See the module docstring for the outputs."""
-    from rich.progress import Progress
 
+    from eagle_cli import inputs
     from eagle_cli.vq3d import given
 
+    problems = inputs.check_output("--out", job.out, "file")
+    if job.plots is not None:
+        problems += inputs.check_output("--plots", job.plots, "folder")
+    if job.geometry == "given" and job.geometry_dir is None:
+        problems.append(Problem(inputs.OPTIONS, "--geometry-dir", "a folder of <clip_uid>.npz sidecars "
+                                "(--geometry given)", "nothing"))
+    for option, d in (("--geometry-dir", job.geometry_dir), ("--poses-dir", job.poses_dir),
+                      ("--cache", job.cache), ("--clips", job.clips_dir)):
+        if d is not None:
+            problems += inputs.check_input_folder(option, d)
+    inputs.raise_problems(problems)
     refuse_overwrite(job.out, job.overwrite)
     if job.geometry == "vggt":  # fail before any work when the package or weights are missing
         from eagle_cli.vq3d.vggt import _require_vggt
@@ -376,51 +430,13 @@ def run_vq3d(job: VQ3DJob) -> dict:
     details: list[dict] = []
     clip_info: dict[str, dict] = {}
     t_start = time.perf_counter()
-    with Progress(disable=not job.progress, transient=True) as bar:
-        task_bar = bar.add_task(f"VQ3D ({job.geometry})", total=len(by_clip))
-        for clip_uid, ctasks in by_clip.items():
-            part = parts_dir / f"{clip_uid}.json"
-            if part.exists():
-                try:
-                    saved = read_json(part)
-                except InputError:
-                    saved = {}
-                if saved.get("config_hash") == h:
-                    details.extend(saved["queries"])
-                    clip_info[clip_uid] = saved["clip"]
-                    bar.advance(task_bar)
-                    continue
-            t0 = time.perf_counter()
-            info: dict[str, Any] = {"provider": job.geometry}
-            geom = None
-            if any(not t.problem for t in ctasks):
-                try:
-                    raw = build_clip_geometry(job, clip_uid, ctasks)
-                    info["provider_info"] = {k: v for k, v in raw.info.items() if k != "frames"}
-                    info["sfm_frames"] = raw.info.get("frames")
-                    geom, info["alignment"] = prepare_clip_geometry(
-                        raw, given.reference_poses(ref_dir, clip_uid) if align != "none" else None, align, cfg
-                    )
-                except EagleError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - SfM / model failures must not stop the batch
-                    info["error"] = f"{type(exc).__name__}: {exc}"
-            info["geometry_seconds"] = time.perf_counter() - t0
-            qdetails = []
-            for t in ctasks:
-                tq = time.perf_counter()
-                d = predict_query(geom, t, cfg)
-                d["seconds"] = time.perf_counter() - tq + info["geometry_seconds"] / len(ctasks)
-                d["alignment"] = info.get("alignment")
-                qdetails.append(d)
-            atomic_write_json(part, {"config_hash": h, "clip": info, "queries": qdetails})
-            details.extend(qdetails)
-            clip_info[clip_uid] = info
-            if job.plots is not None and geom is not None:
-                from eagle_cli.vq3d.visualize import plot_clip
-
-                plot_clip(geom, qdetails, vq3d, job.plots, cfg.ply_stride)
-            bar.advance(task_bar)
+    try:
+        _lift_clips(job, by_clip, vq3d, h, parts_dir, details, clip_info, align, ref_dir)
+    except KeyboardInterrupt:
+        raise inputs.Interrupted(
+            f"interrupted: {len(clip_info)} of {len(by_clip)} clip(s) are saved under {parts_dir}/ (no "
+            f"{job.out.name} written yet). Rerun the same command to resume: saved clips are reused."
+        ) from None
 
     def poses(clip_uid: str):
         return given.reference_poses(ref_dir, clip_uid)
@@ -448,6 +464,71 @@ def run_vq3d(job: VQ3DJob) -> dict:
         "seconds": time.perf_counter() - t_start,
         "out": str(job.out),
     }
+
+
+def _lift_clips(
+    job: VQ3DJob,
+    by_clip: dict[str, list[QueryTask]],
+    vq3d: dict,
+    h: str,
+    parts_dir: Path,
+    details: list[dict],
+    clip_info: dict[str, dict],
+    align: str,
+    ref_dir: Path | None,
+) -> None:
+    """Geometry, alignment and lifting per clip; each clip's part is saved as soon as it is done."""
+    from rich.progress import Progress
+
+    from eagle_cli.vq3d import given
+
+    cfg = job.cfg.vq3d
+    with Progress(disable=not job.progress, transient=True) as bar:
+        task_bar = bar.add_task(f"VQ3D ({job.geometry})", total=len(by_clip))
+        for clip_uid, ctasks in by_clip.items():
+            part = parts_dir / f"{clip_uid}.json"
+            hc = config_hash(cfg, job.geometry, {"run": h, "clip": clip_input_hashes(job, clip_uid, ctasks)})
+            if part.exists():
+                try:
+                    saved = read_json(part)
+                except InputError:
+                    saved = {}
+                if isinstance(saved, dict) and saved.get("config_hash") == hc:
+                    details.extend(saved["queries"])
+                    clip_info[clip_uid] = saved["clip"]
+                    bar.advance(task_bar)
+                    continue
+            t0 = time.perf_counter()
+            info: dict[str, Any] = {"provider": job.geometry}
+            geom = None
+            if any(not t.problem for t in ctasks):
+                try:
+                    raw = build_clip_geometry(job, clip_uid, ctasks)
+                    info["provider_info"] = {k: v for k, v in raw.info.items() if k != "frames"}
+                    info["sfm_frames"] = raw.info.get("frames")
+                    geom, info["alignment"] = prepare_clip_geometry(
+                        raw, given.reference_poses(ref_dir, clip_uid) if align != "none" else None, align, cfg
+                    )
+                except EagleError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - SfM / model failures must not stop the batch
+                    info["error"] = f"{type(exc).__name__}: {exc}"
+            info["geometry_seconds"] = time.perf_counter() - t0
+            qdetails = []
+            for t in ctasks:
+                tq = time.perf_counter()
+                d = predict_query(geom, t, cfg)
+                d["seconds"] = time.perf_counter() - tq + info["geometry_seconds"] / len(ctasks)
+                d["alignment"] = info.get("alignment")
+                qdetails.append(d)
+            atomic_write_json(part, {"config_hash": hc, "clip": info, "queries": qdetails})
+            details.extend(qdetails)
+            clip_info[clip_uid] = info
+            if job.plots is not None and geom is not None:
+                from eagle_cli.vq3d.visualize import plot_clip
+
+                plot_clip(geom, qdetails, vq3d, job.plots, cfg.ply_stride)
+            bar.advance(task_bar)
 
 
 def check_inputs_exist(paths: dict[str, Path | None]) -> None:
