@@ -12,13 +12,15 @@ import os
 import signal
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
 
 from eagle_cli.errors import EagleError, InputError, Problem
 
 OPTIONS = "command line"
+T = TypeVar("T")
 
 
 class Interrupted(EagleError):  # noqa: N818 - not an error: the user asked to stop
@@ -30,6 +32,14 @@ class Interrupted(EagleError):  # noqa: N818 - not an error: the user asked to s
 def raise_problems(problems: list[Problem], what: str = "invalid options") -> None:
     if problems:
         raise InputError(what, problems)
+
+
+def config_problems(build: Callable[[], T]) -> tuple[T | None, list[Problem]]:
+    """Run a config builder, turning its InputError into problems (to report with the option errors)."""
+    try:
+        return build(), []
+    except InputError as exc:
+        return None, exc.problems or [Problem(OPTIONS, "--set/--config", "a valid config", exc.message)]
 
 
 def check_int(option: str, value: int | None, minimum: int) -> list[Problem]:
@@ -85,7 +95,8 @@ def check_output(option: str, path: Path, kind: str = "file") -> list[Problem]:
         os.close(fd)
         os.unlink(tmp)
     except OSError as exc:
-        return [Problem(OPTIONS, option, "a writable location", f"{base}: {exc.strerror or exc}")]
+        return [Problem(OPTIONS, option, "a writable location",
+                        f"no file can be created in {base} ({exc.strerror or exc})")]
     return []
 
 

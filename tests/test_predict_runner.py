@@ -12,8 +12,8 @@ import pytest
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
-from eagle_cli.inputs import Interrupted
 from eagle_cli.geometry.letterbox import make_letterbox
+from eagle_cli.inputs import Interrupted
 from eagle_cli.model.api import LocalizationResult
 from eagle_cli.model.runner import (
     QuerySpec,

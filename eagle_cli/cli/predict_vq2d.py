@@ -42,7 +42,7 @@ def predict_vq2d_cmd(
     from eagle_cli.config import EagleConfig
     from eagle_cli.model.runner import predict_vq2d
 
-    inputs.raise_problems(
+    problems = (
         inputs.check_int("--workers", workers, 1)
         + inputs.check_int("--limit", limit, 0)
         + inputs.check_device("--device", device)
@@ -50,8 +50,12 @@ def predict_vq2d_cmd(
         + inputs.check_input_file("--config", config)
         + inputs.check_output("--out", out, "file")
     )
-    cfg = EagleConfig.from_file(config) if config else EagleConfig()
-    cfg = cfg.with_overrides(list(set_ or []))
+    base, cfg_problems = inputs.config_problems(
+        lambda: (EagleConfig.from_file(config) if config else EagleConfig()).with_overrides(list(set_ or []))
+    )
+    inputs.raise_problems(problems + cfg_problems)
+    assert base is not None
+    cfg = base
     flags = {
         ("backbone", "device"): device,
         ("backbone", "name"): backbone,

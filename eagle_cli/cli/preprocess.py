@@ -37,7 +37,7 @@ def preprocess(
     from eagle_cli.config import EagleConfig
     from eagle_cli.preprocess.batch import preprocess_annotations, summary_table
 
-    inputs.raise_problems(
+    problems = (
         inputs.check_int("--workers", workers, 0)
         + inputs.check_int("--size", size, 16)
         + inputs.check_int("--blur-window", blur_window, 1)
@@ -46,14 +46,17 @@ def preprocess(
         + inputs.check_input_folder("--clips", clips)
         + inputs.check_output("--out", out, "folder")
     )
-    cfg = EagleConfig.from_file(config) if config else EagleConfig()
     overrides = list(set_ or [])
-    if size is not None:
+    if size is not None and not problems:
         overrides.append(f"preprocess.size={size}")
-    if blur_window is not None:
+    if blur_window is not None and not problems:
         overrides.append(f"preprocess.blur_window={blur_window}")
-    if overrides:
-        cfg = cfg.with_overrides(overrides)
+    base, cfg_problems = inputs.config_problems(
+        lambda: (EagleConfig.from_file(config) if config else EagleConfig()).with_overrides(overrides)
+    )
+    inputs.raise_problems(problems + cfg_problems)
+    assert base is not None
+    cfg = base
     console = Console(stderr=True)
     with inputs.second_interrupt_exits():
         summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
