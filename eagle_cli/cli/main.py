@@ -56,8 +56,10 @@ def run_cli(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except ClickException as exc:
-        exc.show()
+    except ClickException as exc:  # usage errors: the same `error:` line as every other bad input
+        ctx = getattr(exc, "ctx", None)
+        hint = f"\n  (see `{ctx.command_path} --help`)" if ctx is not None else ""
+        print(f"error: {exc.format_message()}{hint}", file=sys.stderr)
         return exc.exit_code
     return rv if isinstance(rv, int) else 0
 

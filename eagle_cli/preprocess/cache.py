@@ -46,14 +46,14 @@ def bytes_hash(data: bytes | memoryview) -> str:
 
 
 def fingerprint_of(meta: dict[str, Any]) -> str:
-    """Identity of a finished clip: what it was made from (source hash, settings) and what it holds."""
-    parts = {
-        "source": meta["source"]["hash"],
-        "params": meta["params"],
-        "frames": meta["frames"]["hash"],
-        "crops": {k: v["hash"] for k, v in sorted(meta["visual_crops"].items())},
-    }
-    return bytes_hash(json.dumps(parts, sort_keys=True).encode())
+    """Identity of a finished clip: the whole meta.json, i.e. what it was made from (source hash,
+    settings), how (letterbox, frame mapping, blur) and what it holds (hashes of frames.bin and crops).
+    Where and when it was built (source path and mtime, build time) are left out: an identical rebuild,
+    or one from a moved copy of the same video, keeps the identity (and the records made on it)."""
+    rest = {k: v for k, v in meta.items() if k not in ("fingerprint", "created_unix")}
+    if isinstance(rest.get("source"), dict):
+        rest["source"] = {k: v for k, v in rest["source"].items() if k not in ("path", "mtime_ns")}
+    return bytes_hash(json.dumps(rest, sort_keys=True, default=str).encode())
 
 
 def _is_int(v: Any) -> bool:

@@ -9,7 +9,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -62,8 +62,10 @@ def file_hash(path: Path, chunk: int = 1 << 20) -> str:
 
 def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dict[str, Any]:
     """Everything besides the source bytes that the cached result depends on (resume key)."""
-    crops = [[c.key, c.frame_number, c.box_xyxy] for c in job.crops]
+    # every crop field meta.json records (title and rotation too), so a resumed clip equals a fresh one
+    crops = [asdict(c) for c in job.crops]
     return {
+        "video_uid": job.video_uid,
         "format_version": cache_mod.FORMAT_VERSION,
         "size": cfg.size,
         "jpeg_quality": cfg.jpeg_quality,
@@ -75,7 +77,7 @@ def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dic
         "required_last": job.required_last,
         "time_offset_s": time_offset_s,
         "original_size": list(job.original_size) if job.original_size else None,
-        "crops_digest": hashlib.blake2b(json.dumps(crops).encode(), digest_size=16).hexdigest(),
+        "crops_digest": hashlib.blake2b(json.dumps(crops, default=str).encode(), digest_size=16).hexdigest(),
     }
 
 
@@ -138,7 +140,12 @@ def process_clip(
         if n >= 0:
             res.status, res.message, res.frames = "skipped", "cached, source hash matches", n
             return res
-        _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
+        try:
+            _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
+        except BaseException:
+            if why:  # the cached clip no longer matches its video or settings: never leave it to be used
+                _drop(cache_dir / job.clip_uid)
+            raise
         res.status = "done"
         if why:
             res.message = f"rebuilt ({why})"
@@ -270,6 +277,13 @@ def _write_clip(
         raise
     finally:
         container.close()
+
+
+def _drop(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.exists() or p.is_symlink():
+        p.unlink()
 
 
 def _dir_bytes(p: Path) -> int:
