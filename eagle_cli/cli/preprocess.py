@@ -33,21 +33,39 @@ def preprocess(
     """Decode clips, letterbox to SxS, score blur, cut visual crops, into a resumable frame cache."""
     from rich.console import Console
 
+    from eagle_cli import inputs
     from eagle_cli.config import EagleConfig
     from eagle_cli.preprocess.batch import preprocess_annotations, summary_table
 
-    cfg = EagleConfig.from_file(config) if config else EagleConfig()
+    problems = (
+        inputs.check_int("--workers", workers, 0)
+        + inputs.check_int("--size", size, 16)
+        + inputs.check_int("--blur-window", blur_window, 1)
+        + inputs.check_finite("--time-offset", time_offset)
+        + inputs.check_input_file("--annotations", annotations)
+        + inputs.check_input_folder("--clips", clips)
+        + inputs.check_output("--out", out, "folder")
+    )
     overrides = list(set_ or [])
-    if size is not None:
+    if size is not None and not problems:
         overrides.append(f"preprocess.size={size}")
-    if blur_window is not None:
+    if blur_window is not None and not problems:
         overrides.append(f"preprocess.blur_window={blur_window}")
-    if overrides:
-        cfg = cfg.with_overrides(overrides)
+    base, cfg_problems = inputs.config_problems(
+        lambda: (EagleConfig.from_file(config) if config else EagleConfig()).with_overrides(overrides)
+    )
+    inputs.raise_problems(problems + cfg_problems)
+    assert base is not None
+    cfg = base
     console = Console(stderr=True)
-    summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
-                                     time_offset, console, show_progress=not quiet)
+    with inputs.second_interrupt_exits():
+        summary = preprocess_annotations(annotations, clips, out, cfg.preprocess, workers or None, strict,
+                                         time_offset, console, show_progress=not quiet)
     Console().print(summary_table(summary))
     if summary.interrupted:
-        return 130
+        saved = sum(r.status in ("done", "skipped") for r in summary.results)
+        raise inputs.Interrupted(
+            f"interrupted: {saved} of {len(summary.results)} clip(s) are finished in {out}; the clips in "
+            "flight were dropped. Rerun the same command to resume (finished clips are skipped)."
+        )
     return 1 if summary.failed or summary.stopped_early else 0

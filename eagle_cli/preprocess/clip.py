@@ -9,7 +9,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -62,8 +62,10 @@ def file_hash(path: Path, chunk: int = 1 << 20) -> str:
 
 def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dict[str, Any]:
     """Everything besides the source bytes that the cached result depends on (resume key)."""
-    crops = [[c.key, c.frame_number, c.box_xyxy] for c in job.crops]
+    # every crop field meta.json records (title and rotation too), so a resumed clip equals a fresh one
+    crops = [asdict(c) for c in job.crops]
     return {
+        "video_uid": job.video_uid,
         "format_version": cache_mod.FORMAT_VERSION,
         "size": cfg.size,
         "jpeg_quality": cfg.jpeg_quality,
@@ -75,7 +77,7 @@ def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dic
         "required_last": job.required_last,
         "time_offset_s": time_offset_s,
         "original_size": list(job.original_size) if job.original_size else None,
-        "crops_digest": hashlib.blake2b(json.dumps(crops).encode(), digest_size=16).hexdigest(),
+        "crops_digest": hashlib.blake2b(json.dumps(crops, default=str).encode(), digest_size=16).hexdigest(),
     }
 
 
@@ -92,14 +94,23 @@ def remove_stale_partials(cache_dir: Path, clip_uid: str) -> None:
         shutil.rmtree(p, ignore_errors=True)
 
 
-def cached_is_current(cache_dir: Path, clip_uid: str, source_hash: str, params: dict[str, Any]) -> bool:
-    meta_path = Path(cache_dir) / clip_uid / cache_mod.META
+def cached_state(cache_dir: Path, clip_uid: str, source_hash: str, params: dict[str, Any]) -> tuple[int, str]:
+    """(num_frames, "") if the cached clip is intact and was made from this source with these settings,
+    else (-1, why not): a damaged clip (meta.json, index, frames or crops) is rebuilt like a stale one."""
+    if not (Path(cache_dir) / clip_uid).exists():
+        return -1, ""
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        cache_mod.ClipCache.open(cache_dir, clip_uid)
-    except (OSError, ValueError, EagleError):
-        return False
-    return meta.get("source", {}).get("hash") == source_hash and meta.get("params") == params
+        with cache_mod.ClipCache.open(cache_dir, clip_uid) as c:
+            if c.meta["source"]["hash"] != source_hash:
+                return -1, "source video changed"
+            if c.meta["params"] != params:
+                return -1, "annotations or settings changed"
+            damage = c.verify()
+            return (-1, f"damaged: {damage[0]}") if damage else (c.num_frames, "")
+    except EagleError as exc:
+        return -1, f"damaged: {exc.message}"
+    except (OSError, ValueError) as exc:
+        return -1, f"damaged: {exc}"
 
 
 def process_clip(
@@ -125,13 +136,19 @@ def process_clip(
             raise ClipError(f"clip {job.clip_uid}: no video file <clips>/{job.clip_uid}.mp4 (or .mkv, ...)")
         src_hash = file_hash(video)
         params = job_params(job, cfg, time_offset_s)
-        if cached_is_current(cache_dir, job.clip_uid, src_hash, params):
-            res.status, res.message = "skipped", "cached, source hash matches"
-            meta = json.loads((cache_dir / job.clip_uid / cache_mod.META).read_text(encoding="utf-8"))
-            res.frames = int(meta["num_frames"])
+        n, why = cached_state(cache_dir, job.clip_uid, src_hash, params)
+        if n >= 0:
+            res.status, res.message, res.frames = "skipped", "cached, source hash matches", n
             return res
-        _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
+        try:
+            _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
+        except BaseException:
+            if why:  # the cached clip no longer matches its video or settings: never leave it to be used
+                _drop(cache_dir / job.clip_uid)
+            raise
         res.status = "done"
+        if why:
+            res.message = f"rebuilt ({why})"
     except ClipError as exc:
         res.message = exc.render()
     except (OSError, ValueError, RuntimeError) as exc:  # e.g. disk full, undecodable frame data
@@ -260,6 +277,13 @@ def _write_clip(
         raise
     finally:
         container.close()
+
+
+def _drop(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.exists() or p.is_symlink():
+        p.unlink()
 
 
 def _dir_bytes(p: Path) -> int:
