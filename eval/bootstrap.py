@@ -21,26 +21,47 @@ def _interval(samples: np.ndarray) -> list[float]:
     return [float(lo), float(hi)]
 
 
+VQ2D_BOOT_KEYS = ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success")
+
+
+class VQ2DResampler:
+    """The per-query arrays one VQ2D bootstrap replicate needs, prepared once from a VQ2DPerQuery."""
+
+    def __init__(self, pq: Any) -> None:
+        self.n = len(pq.queries)
+        self.rank = pq.rank
+        order = np.argsort(pq.rank)  # queries in global rank order
+        self.tiou_r, self.stiou_r = pq.iou.tiou[order], pq.iou.stiou[order]
+        self.succ = (pq.iou.stiou >= 0.05).astype(np.float64)
+        self.rec = pq.iou.recovered.astype(np.float64)
+        self.tot = pq.iou.gt_frames.astype(np.float64)
+
+    def metrics(self, draw: np.ndarray) -> dict[str, float]:
+        """draw: (n,) query indices drawn with replacement -> the six metrics of that replicate."""
+        n = self.n
+        ranks = np.sort(self.rank[draw])  # positions in the global ranking, duplicates adjacent
+        t_ap = average_precision(self.tiou_r[ranks], n, AP_THRESHOLDS, summer=np.sum)
+        st_ap = average_precision(self.stiou_r[ranks], n, AP_THRESHOLDS, summer=np.sum)
+        total = self.tot[draw].sum()
+        return {
+            "tAP": float(t_ap.mean()),
+            "tAP_25": float(t_ap[0]),
+            "stAP": float(st_ap.mean()),
+            "stAP_25": float(st_ap[0]),
+            "recovery": float(100.0 * self.rec[draw].sum() / total) if total else 0.0,
+            "success": float(self.succ[draw].mean() * 100),
+        }
+
+
 def bootstrap_vq2d(report: Any, n_boot: int, seed: int = 0) -> dict[str, Any]:
     """report: VQ2DReport with per_query -> {"n": n_boot, "seed": seed, "ci95": {metric: [lo, hi]}}."""
-    pq = report.per_query
-    n = len(pq.queries)
+    res = VQ2DResampler(report.per_query)
     rng = np.random.default_rng(seed)
-    order = np.argsort(pq.rank)  # queries in global rank order
-    tiou_r, stiou_r = pq.iou.tiou[order], pq.iou.stiou[order]
-    succ = (pq.iou.stiou >= 0.05).astype(np.float64)
-    rec, tot = pq.iou.recovered.astype(np.float64), pq.iou.gt_frames.astype(np.float64)
-    out = {k: np.empty(n_boot) for k in ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success")}
+    out = {k: np.empty(n_boot) for k in VQ2D_BOOT_KEYS}
     for b in range(n_boot):
-        draw = rng.integers(0, n, n)
-        ranks = np.sort(pq.rank[draw])  # positions in the global ranking, duplicates adjacent
-        t_ap = average_precision(tiou_r[ranks], n, AP_THRESHOLDS, summer=np.sum)
-        st_ap = average_precision(stiou_r[ranks], n, AP_THRESHOLDS, summer=np.sum)
-        out["tAP"][b], out["tAP_25"][b] = t_ap.mean(), t_ap[0]
-        out["stAP"][b], out["stAP_25"][b] = st_ap.mean(), st_ap[0]
-        total = tot[draw].sum()
-        out["recovery"][b] = 100.0 * rec[draw].sum() / total if total else 0.0
-        out["success"][b] = succ[draw].mean() * 100
+        m = res.metrics(rng.integers(0, res.n, res.n))
+        for k in VQ2D_BOOT_KEYS:
+            out[k][b] = m[k]
     return {"n": n_boot, "seed": seed, "ci95": {k: _interval(v) for k, v in out.items()}}
 
 

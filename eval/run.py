@@ -137,3 +137,56 @@ def validate_submission(gt: PathLike, pred: PathLike, *, match: str = "position"
         "boxes": int(tr.count.sum()),
         "gt_annotated": annotated,
     }
+
+
+def compare_vq2d_files(
+    gt: PathLike,
+    a: PathLike,
+    b: PathLike,
+    *,
+    json_out: PathLike | None = None,
+    n_boot: int = 1000,
+    seed: int = 0,
+    top: int = 5,
+    match: str = "position",
+    allow_missing: bool = False,
+    ties: str = "legacy",
+    show: bool = True,
+) -> dict[str, Any]:
+    """Score A and B against GT and compare them per query (eval.stats.compare_vq2d)."""
+    from eval.stats import compare_vq2d
+
+    kw: dict[str, Any] = {"match": match, "allow_missing": allow_missing, "ties": ties, "show": False}
+    ra = evaluate_vq2d_files(gt, a, **kw)
+    rb = evaluate_vq2d_files(gt, b, **kw)
+    cmp = compare_vq2d(ra, rb, n_boot=n_boot, seed=seed, top=top, a_name=str(a), b_name=str(b))
+    if json_out is not None:
+        from eagle_cli.utils.io import atomic_write_json
+
+        atomic_write_json(json_out, cmp, indent=2)
+    if show:
+        print_comparison(cmp)
+    return cmp
+
+
+def print_comparison(cmp: dict[str, Any]) -> None:
+    """Plain text (fits 100 columns; rich tables squeeze it unreadably in a narrow terminal)."""
+    boot = cmp["bootstrap"]
+    print(f"A = {cmp['a']}\nB = {cmp['b']}\n{cmp['num_queries']} queries, "
+          f"95% CI from {boot['n']} paired bootstrap resamples (seed {boot['seed']})")
+    print(f"{'metric':<9}{'A':>10}{'B':>10}{'B - A':>10}  {'95% CI of B - A':<22}"
+          f"{'better/worse/tied':>18}{'sign p':>9}{'Wilcoxon p':>11}")
+    for k, m in cmp["metrics"].items():
+        st = m["sign_test"]
+        ci = f"[{m['ci95'][0]:+.4f}, {m['ci95'][1]:+.4f}]" if m["ci95"] else "-"
+        bwt = f"{st['better']}/{st['worse']}/{st['tied']}"
+        print(f"{k:<9}{m['a']:>10.4f}{m['b']:>10.4f}{m['diff']:>+10.4f}  {ci:<22}{bwt:>18}"
+              f"{st['p']:>9.3g}{m['wilcoxon_p']:>11.3g}")
+    for title, rows in (("improved most", cmp["improved"]), ("worsened most", cmp["worsened"])):
+        print(f"\n{title} (stIoU, tIoU and rank A -> B):")
+        for r in rows:
+            print(f"  #{r['query_index']:<5} {r['clip_uid']} ann {r['annotation_index']} q{r['qset_id']}: "
+                  f"stIoU {r['stiou_a']:.3f} -> {r['stiou_b']:.3f}, tIoU {r['tiou_a']:.3f} -> "
+                  f"{r['tiou_b']:.3f}, rank {r['rank_a']} -> {r['rank_b']}")
+        if not rows:
+            print("  none")
