@@ -27,9 +27,9 @@ app = typer.Typer(
 
 
 def _register_all() -> None:
-    from eagle_cli.cli import compare, evaluate, plot, predict, preprocess, synth
+    from eagle_cli.cli import compare, evaluate, plot, predict, preprocess, report, synth
 
-    for mod in (evaluate, compare, synth, preprocess, predict, plot):
+    for mod in (evaluate, compare, report, synth, preprocess, predict, plot):
         mod.register(app)
 
 

@@ -29,8 +29,11 @@ def gt_interval(qs: dict[str, Any]) -> tuple[int, int] | None:
 
 
 def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ratio: float,
-                     window_ratio: float, out: Path) -> None:
-    """Raw and smoothed per-frame scores, the post-processing thresholds, predicted and GT intervals."""
+                     window_ratio: float, out: Path, peaks: dict[str, Any] | None = None) -> None:
+    """Raw and smoothed per-frame scores, the post-processing thresholds, predicted and GT intervals.
+
+    peaks: the post-processing info of `select_response_window` (peaks, surviving_peaks, peak_idx,
+    peak_reference; indexes into record["frames"]) to mark the local maxima and the chosen peak."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +50,19 @@ def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ra
     if len(frames):
         ax.plot(frames, record["scores"], color="0.6", lw=0.8, label="score (s_conf)")
         ax.plot(frames, record["smoothed"], color="tab:blue", lw=1.4, label="median filtered")
-        top = float(np.nanmax(record["smoothed"])) if len(record["smoothed"]) else 0.0
+        top = float(np.nanmax(np.asarray(record["smoothed"], float))) if len(record["smoothed"]) else 0.0
+        if peaks is not None and peaks.get("peak_reference") is not None:
+            top = float(peaks["peak_reference"])  # the max the rule used (crop frames excluded)
+        sm = np.asarray(record["smoothed"], float)
+        for key, style in (("peaks", dict(marker="o", s=14, c="0.4", label="local maxima")),
+                           ("surviving_peaks", dict(marker="o", s=22, c="tab:orange",
+                                                    label="surviving peaks"))):
+            idx = np.asarray((peaks or {}).get(key) or [], dtype=np.int64)
+            if idx.size:
+                ax.scatter(frames[idx], sm[idx], zorder=4, **style)
+        if peaks is not None and peaks.get("peak_idx") is not None:
+            i = int(peaks["peak_idx"])
+            ax.scatter([frames[i]], [sm[i]], marker="*", s=90, c="tab:red", zorder=5, label="chosen peak")
         ax.axhline(peak_ratio * top, color="tab:purple", ls="--", lw=0.8, label=f"{peak_ratio} x max")
         peak = record["response_track"]["score"]
         ax.axhline(window_ratio * peak, color="tab:orange", ls=":", lw=0.8, label=f"{window_ratio} x peak")

@@ -1,0 +1,5 @@
+"""`eagle report`: a static HTML page (index.html + PNGs, opened from disk) of one VQ2D prediction run.
+
+categories.py names each query's failure; figures.py draws the pictures (reusing eagle_cli.model.visualize
+for score curves and frame strips); render.py renders the page; build.py scores the run and puts it together.
+"""

@@ -1,0 +1,190 @@
+"""`eagle report`: score one VQ2D run and write OUT/index.html with its pictures under OUT/img/.
+
+Inputs: the challenge file PRED.json and its per-query records (PRED.json.queries/<clip>/<ai>_<q>.json,
+written by `eagle predict vq2d`; without them the page has the tables but no curves), the GT, and
+optionally the frame cache (visual crops, frame strips), a merged VQ3D results file (3D metrics and a
+top-down plot) and a second prediction file to compare against.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from eagle_cli.errors import InputError
+from eagle_cli.report import render as html
+from eagle_cli.report.categories import CATEGORIES, failure_categories
+
+PathLike = str | os.PathLike[str]
+
+
+@dataclass
+class ReportOptions:
+    panels: int = 5  # worst N and best N queries get a panel (all when there are at most 2N)
+    n_boot: int = 1000
+    seed: int = 0
+    match: str = "position"
+    allow_missing: bool = False
+
+
+def _postprocess_config(pred: Path) -> tuple[Any, str]:
+    """The post-processing settings the run used (PRED.json.config.json), or (None, why not)."""
+    from pydantic import ValidationError
+
+    from eagle_cli.config import PostprocessConfig
+
+    path = Path(f"{pred}.config.json")
+    try:
+        cfg = json.loads(path.read_text(encoding="utf-8"))
+        return PostprocessConfig(**cfg["config"]["postprocess"]), ""
+    except (OSError, ValueError, KeyError, TypeError, ValidationError) as exc:
+        return None, f"{path}: run settings unreadable ({type(exc).__name__}); thresholds shown at defaults"
+
+
+def panel_queries(rows: list[dict[str, Any]], n: int) -> list[int]:
+    """Query indices of the worst n then the best n by (stIoU, tIoU) (each query once, worst first)."""
+    order = sorted(range(len(rows)), key=lambda i: (rows[i]["stiou"], rows[i]["tiou"], i))
+    if len(order) <= 2 * n:
+        return order
+    return order[:n] + order[-n:]
+
+
+def _open_cache(cache_dir: Path | None, clip: str, caches: dict[str, Any]) -> tuple[Any, str]:
+    if cache_dir is None:
+        return None, "no --cache: no visual crop or frames"
+    if clip not in caches:
+        from eagle_cli.preprocess.cache import ClipCache
+
+        try:
+            caches[clip] = ClipCache.open(cache_dir, clip)
+        except InputError as exc:
+            caches[clip] = exc
+    got = caches[clip]
+    return (None, str(got)) if isinstance(got, InputError) else (got, "")
+
+
+def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
+                  caches: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
+    from eagle_cli.model.runner import queries_dir
+    from eagle_cli.report import figures
+
+    i, notes, images = r["query_index"], [], {}
+    stem = f"q{i:05d}"
+    cache, why = _open_cache(cache_dir, str(q.clip_uid), caches)
+    if cache is not None:
+        try:
+            figures.visual_crop_png(cache, q.annotation_index, q.qset_id, img / f"{stem}_crop.png")
+            images["crop"] = f"img/{stem}_crop.png"
+        except InputError as exc:
+            notes.append(str(exc))
+    elif why:
+        notes.append(why)
+    rec_path = queries_dir(pred) / str(q.clip_uid) / f"{q.annotation_index}_{q.qset_id}.json"
+    try:
+        record = json.loads(rec_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        notes.append(f"{rec_path}: no per-query record: no score curve")
+        return images, notes
+    crop_frame = (q.gt.get("visual_crop") or {}).get("frame_number")
+    figures.score_curve_png(record, q.gt, post, crop_frame, img / f"{stem}_curve.png")
+    images["curve"] = f"img/{stem}_curve.png"
+    if cache is not None and figures.frame_strip_png(record, q.gt, cache, img / f"{stem}_strip.png"):
+        images["strip"] = f"img/{stem}_strip.png"
+    return images, notes
+
+
+def build_report(
+    pred: PathLike,
+    gt: PathLike,
+    out: PathLike,
+    *,
+    cache: PathLike | None = None,
+    vq3d: PathLike | None = None,
+    compare: PathLike | None = None,
+    options: ReportOptions | None = None,
+) -> Path:
+    """Write OUT/index.html and OUT/img/*.png; returns the index path. Bad inputs raise InputError."""
+    from eval.bootstrap import bootstrap_vq2d
+    from eval.report_io import LABELS, LABELS_3D
+    from eval.run import evaluate_vq2d_files, evaluate_vq3d_file
+    from eval.vq2d import METRIC_KEYS
+
+    opt = options or ReportOptions()
+    pred, out = Path(pred), Path(out)
+    cache_dir = Path(cache) if cache is not None else None
+    if cache_dir is not None and not cache_dir.is_dir():
+        raise InputError(f"{cache_dir}: frame cache folder not found (--cache)")
+    kw: dict[str, Any] = {"match": opt.match, "allow_missing": opt.allow_missing, "show": False}
+    rep = evaluate_vq2d_files(gt, pred, **kw)
+    boot = bootstrap_vq2d(rep, opt.n_boot, opt.seed) if opt.n_boot > 0 else None
+    rows = rep.per_query_rows()
+    cats = failure_categories(*(
+        [r[k] for r in rows] for k in ("pred_start", "pred_end", "gt_start", "gt_end", "recovered_frames")
+    ))
+    for r, c, q in zip(rows, cats, rep.per_query.queries, strict=True):
+        r["category"] = c
+        r["object_title"] = q.gt.get("object_title")
+    img = out / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    shown = panel_queries(rows, opt.panels)
+
+    ci_note = (f" 95% CI: percentile bootstrap over queries, {opt.n_boot} resamples, seed {opt.seed}."
+               if boot else "")
+    sections = [(
+        "VQ2D metrics",
+        f"<p>{len(rows)} query sets; GT {html.escape(str(gt))}.{ci_note}</p>"
+        + html.metric_table(rep.metrics, METRIC_KEYS, LABELS, boot["ci95"] if boot else None),
+    )]
+    counts = Counter(cats)
+    sections.append(("Failure categories", html.category_table({k: counts.get(k, 0) for k in CATEGORIES},
+                                                               len(rows))))
+    if vq3d is not None:
+        from eagle_cli.report.figures import vq3d_topdown_png
+        from eagle_cli.utils.io import read_json
+        from eval.bootstrap import bootstrap_vq3d
+        from eval.vq3d import METRIC_KEYS as KEYS_3D
+
+        r3 = evaluate_vq3d_file(vq3d, show=False)
+        b3 = bootstrap_vq3d(r3, opt.n_boot, opt.seed) if opt.n_boot > 0 else None
+        vq3d_topdown_png(read_json(vq3d), r3.per_query, img / "vq3d_topdown.png")
+        sections.append(("VQ3D", f"<p>{html.escape(str(vq3d))}</p>"
+                         + html.metric_table(r3.metrics, KEYS_3D, LABELS_3D, b3["ci95"] if b3 else None)
+                         + '<img src="img/vq3d_topdown.png" alt="VQ3D top-down view">'))
+    if compare is not None:
+        from eval.stats import compare_vq2d
+
+        other = evaluate_vq2d_files(gt, compare, **kw)
+        cmp = compare_vq2d(other, rep, n_boot=opt.n_boot, seed=opt.seed, a_name=str(compare),
+                           b_name=str(pred))
+        sections.append((f"Compared with {compare}", html.compare_section(cmp, set(shown))))
+
+    sections.append((
+        "Per query",
+        "<p>Click a header to sort. Queries with a panel below are linked.</p>"
+        + html.query_table(rows, set(shown)),
+    ))
+    post, post_note = _postprocess_config(pred)
+    caches: dict[str, Any] = {}
+    panels = []
+    for i in shown:
+        images, notes = _panel_images(rows[i], rep.per_query.queries[i], pred, img, post, cache_dir, caches)
+        panels.append(html.panel(rows[i], images, "; ".join(notes)))
+    for c in caches.values():
+        if hasattr(c, "close"):
+            c.close()
+    what = "every query" if len(shown) == len(rows) else f"the {opt.panels} worst and {opt.panels} best"
+    intro = (f"<p>{what} by stIoU. Score curve: raw score (grey), median filtered (blue), local maxima, "
+             "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
+             "interval (green) and the predicted track (red). Frames: GT box green, prediction red.</p>")
+    if post_note:
+        intro += f'<p class="muted">{html.escape(post_note)}</p>'
+    sections.append(("Query panels", intro + "".join(panels)))
+    index = out / "index.html"
+    from eagle_cli.utils.io import atomic_write_text
+
+    atomic_write_text(index, html.page(f"eagle report: {pred.name}", sections))
+    return index
