@@ -84,17 +84,35 @@ _GT_BOX = itemgetter("frame_number", "x", "y", "width", "height")
 _PRED_BOX = itemgetter("fno", "x1", "y1", "x2", "y2")
 
 
-def _rows(flat: list, counts: list[int], n_cols: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat box values + boxes per query -> ((M, n_cols) float64, (M,) query index)."""
+_INT = {int}
+_NUM = {int, float}
+
+
+class _UncheckedError(Exception):
+    """A value the scorer reads is not of the type the schema allows (the schema check names it)."""
+
+
+def _rows(flat: list, counts: list[int], n_cols: int, strict: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Flat box values (n_cols per box) + boxes per query -> ((M, n_cols) float64, (M,) query index).
+
+    strict: column 0 must hold JSON integers and the others JSON numbers (no bools, no strings), all
+    finite, as the schema requires; otherwise _UncheckedError."""
+    if strict and flat and not (set(map(type, flat[0::n_cols])) <= _INT and set(map(type, flat)) <= _NUM):
+        raise _UncheckedError
     vals = np.array(flat, dtype=np.float64).reshape(-1, n_cols)
+    if strict and not np.isfinite(vals).all():
+        raise _UncheckedError
     return vals, np.repeat(np.arange(len(counts), dtype=np.float64), counts)
 
 
-def _gt_rows(queries: list[Query], gt_file: str, probs: list[Problem]) -> tuple[np.ndarray, np.ndarray]:
+def _gt_rows(
+    queries: list[Query], gt_file: str, probs: list[Problem], strict: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """GT tracks as rows [q, frame, x, y, x + w, y + h] (M, 6) and visual-crop areas |x2-x1|*|y2-y1| (n,)."""
     flat: list = []
     ext = flat.extend
     counts: list[int] = []
+    crop_vals: list = []
     vc = np.zeros((len(queries), 4), dtype=np.float64)
     for qr in queries:
         qs = qr.gt
@@ -110,6 +128,8 @@ def _gt_rows(queries: list[Query], gt_file: str, probs: list[Problem]) -> tuple[
                 )
             )
             rt = []
+        elif strict and type(rt) is not list:
+            raise _UncheckedError
         elif len(rt) == 0:
             probs.append(
                 Problem(
@@ -119,15 +139,20 @@ def _gt_rows(queries: list[Query], gt_file: str, probs: list[Problem]) -> tuple[
                     "[]",
                 )
             )
-        ext(map(_GT_BOX, rt))
+        for b in rt:
+            ext(_GT_BOX(b))
         counts.append(len(rt))
         c = qs.get("visual_crop")
         if c is None:
             probs.append(Problem(gt_file, f"{qr.gt_path}.visual_crop", "a visual crop box", "none"))
             continue
+        if strict:
+            crop_vals.extend(_GT_BOX(c))
         vc[qr.index] = (c["x"], c["y"], c["x"] + c["width"], c["y"] + c["height"])
+    if strict:
+        _rows(crop_vals, [], 5, strict)  # type check only
     vc_area = np.abs(vc[:, 2] - vc[:, 0]) * np.abs(vc[:, 3] - vc[:, 1])
-    vals, q = _rows(flat, counts, 5)
+    vals, q = _rows(flat, counts, 5, strict)
     # x2 = x + width as the official BBox does (float64 add, same as Python's for these values)
     rows = np.stack(
         [q, vals[:, 0], vals[:, 1], vals[:, 2], vals[:, 1] + vals[:, 3], vals[:, 2] + vals[:, 4]], axis=1
@@ -135,7 +160,8 @@ def _gt_rows(queries: list[Query], gt_file: str, probs: list[Problem]) -> tuple[
     return rows, vc_area
 
 
-def pred_rows(queries: list[Query]) -> tuple[np.ndarray, np.ndarray]:
+def pred_rows(queries: list[Query], strict: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted tracks as rows [q, fno, x1, y1, x2, y2] (M, 6) and scores (n,); strict as in _rows."""
     flat: list = []
     ext = flat.extend
     counts: list[int] = []
@@ -143,11 +169,17 @@ def pred_rows(queries: list[Query]) -> tuple[np.ndarray, np.ndarray]:
     for qr in queries:
         p = qr.pred or {}
         bb = p.get("bboxes", [])
-        ext(map(_PRED_BOX, bb))
+        if strict and type(bb) is not list:
+            raise _UncheckedError
+        for b in bb:
+            ext(_PRED_BOX(b))
         counts.append(len(bb))
         scores.append(p.get("score"))
-    vals, q = _rows(flat, counts, 5)
-    return np.concatenate([q[:, None], vals], axis=1), np.asarray(scores)
+    vals, q = _rows(flat, counts, 5, strict)
+    score_arr = np.asarray(scores)
+    if strict and not (set(map(type, scores)) <= _NUM and np.isfinite(score_arr).all()):
+        raise _UncheckedError
+    return np.concatenate([q[:, None], vals], axis=1), score_arr
 
 
 def contiguity_problems(tr: Tracks, queries: list[Query], file: str, what: str, leaf: str) -> list[Problem]:
@@ -233,11 +265,93 @@ def evaluate_vq2d(
     """
     if ties not in ("legacy", "stable"):
         raise InputError(f"--ties must be 'legacy' or 'stable', found {ties!r}")
-    if validate:
-        from data_schemas import check
+    if not validate:
+        return _score_files(gt, pred, match, allow_missing, ties, gt_file, pred_file, strict=False)
+    # Fast path: check the structure and the type of every value the scorer reads while reading it;
+    # the full schema check (slow: pydantic) runs only when something is wrong, to name every problem
+    # with its JSON path. Fields the scorer never reads are left to `eagle validate`.
+    try:
+        _check_structure(gt, pred)
+        return _score_files(gt, pred, match, allow_missing, ties, gt_file, pred_file, strict=True)
+    except InputError:
+        _schema_check(gt, pred, gt_file, pred_file)  # schema problems first, as the files' root cause
+        raise
+    except (_UncheckedError, TypeError, KeyError, AttributeError, IndexError, ValueError, OverflowError):
+        _schema_check(gt, pred, gt_file, pred_file)
+        # the schema accepts what the fast check refused: score without it
+        return _score_files(gt, pred, match, allow_missing, ties, gt_file, pred_file, strict=False)
 
-        check(gt, "vq2d_annotations", gt_file)
-        check(pred, "vq2d_predictions", pred_file)
+
+def _schema_check(gt: Any, pred: Any, gt_file: str, pred_file: str) -> None:
+    from data_schemas import check
+
+    check(gt, "vq2d_annotations", gt_file)
+    check(pred, "vq2d_predictions", pred_file)
+
+
+def _check_structure(gt: Any, pred: Any) -> None:
+    """_UncheckedError unless the containers, uids, headers and query-set flags have the schema's types
+    (the box values and scores are checked as they are read, in _rows / pred_rows)."""
+    ok = type(gt) is dict and type(pred) is dict and type(gt.get("version")) is str
+    ok = ok and type(pred.get("version")) is str and type(pred.get("challenge")) is str
+    if not ok or type(gt.get("videos")) is not list or type(pred.get("results")) is not dict:
+        raise _UncheckedError
+    str_or_none = (str, type(None))
+    for video in gt["videos"]:
+        if type(video) is not dict or type(video.get("video_uid")) is not str:
+            raise _UncheckedError
+        for clip in video.get("clips", _MISSING):
+            if type(clip) is not dict or not isinstance(clip.get("clip_uid"), str_or_none):
+                raise _UncheckedError
+            for ann in clip.get("annotations", _MISSING):
+                if type(ann) is not dict or not isinstance(ann.get("annotation_uid"), str_or_none):
+                    raise _UncheckedError
+                for qs in ann.get("query_sets", _MISSING).values():
+                    if type(qs) is not dict or type(qs.get("is_valid")) is not bool:
+                        raise _UncheckedError
+                    if qs["is_valid"] and (type(qs.get("query_frame")) is not int
+                                           or type(qs.get("visual_crop")) is not dict):
+                        raise _UncheckedError
+    videos = pred["results"].get("videos", _MISSING)
+    if type(videos) is not list:
+        raise _UncheckedError
+    for video in videos:
+        if type(video) is not dict or type(video.get("video_uid")) is not str:
+            raise _UncheckedError
+        for clip in video.get("clips", _MISSING):
+            if type(clip) is not dict or not isinstance(clip.get("clip_uid"), str_or_none):
+                raise _UncheckedError
+            for ann in clip.get("predictions", _MISSING):
+                if type(ann) is not dict or not isinstance(ann.get("annotation_uid"), str_or_none):
+                    raise _UncheckedError
+                for qs in ann.get("query_sets", _MISSING).values():
+                    if type(qs) is not dict or type(qs.get("bboxes")) is not list or "score" not in qs:
+                        raise _UncheckedError
+
+
+class _Missing:
+    """Iterating a missing required container is a schema problem."""
+
+    def __iter__(self):
+        raise _UncheckedError
+
+    def values(self):
+        raise _UncheckedError
+
+
+_MISSING = _Missing()
+
+
+def _score_files(
+    gt: dict[str, Any],
+    pred: dict[str, Any],
+    match: str,
+    allow_missing: bool,
+    ties: str,
+    gt_file: str,
+    pred_file: str,
+    strict: bool,
+) -> VQ2DReport:
     matching = match_predictions(
         gt, pred, match=match, allow_missing=allow_missing, gt_file=gt_file, pred_file=pred_file
     )
@@ -247,10 +361,10 @@ def evaluate_vq2d(
     if n == 0:
         raise InputError(f"{gt_file}: no valid query sets to score")
     probs: list[Problem] = []
-    g_rows, vc_area = _gt_rows(queries, gt_file, probs)
+    g_rows, vc_area = _gt_rows(queries, gt_file, probs, strict)
     if probs:
         raise InputError(f"{gt_file}: cannot score these GT query sets ({len(probs)} problem(s))", probs)
-    p_rows, scores = pred_rows(queries)
+    p_rows, scores = pred_rows(queries, strict)
     gt_tr = tracks_from_rows(g_rows, n)
     pred_tr = tracks_from_rows(p_rows, n)
     probs = contiguity_problems(gt_tr, queries, gt_file, "GT", "boxes")

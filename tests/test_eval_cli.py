@@ -299,7 +299,8 @@ def test_evaluate_does_not_import_heavy_libraries():
     code = (
         "import sys; from eagle_cli.cli.main import run_cli; "
         f"rc = run_cli(['evaluate', 'vq2d', '--gt', {str(GT)!r}, '--pred', {str(PRED)!r}]); "
-        "heavy = [m for m in ('torch', 'cv2', 'open3d', 'pycolmap', 'av', 'matplotlib', 'scipy') "
+        "heavy = [m for m in ('torch', 'cv2', 'open3d', 'pycolmap', 'av', 'matplotlib', 'scipy', 'pydantic', "
+        "'typer') "
         "if m in sys.modules]; "
         "print('HEAVY', heavy); sys.exit(rc)"
     )

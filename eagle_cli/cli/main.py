@@ -1,61 +1,81 @@
 """The `eagle` command. Sub-commands live in sibling modules, each with `register(app)`;
-they only parse arguments and call the library."""
+they only parse arguments and call the library. The typer app is built on first use, so that
+`eagle evaluate vq2d` (fast_evaluate) starts without importing typer."""
 
 from __future__ import annotations
 
 import sys
-
-import typer
+from typing import Any
 
 from eagle_cli.errors import EagleError
 
-try:  # typer >= 0.29 vendors click
-    from typer._click.exceptions import ClickException, NoArgsIsHelpError
-except ImportError:  # pragma: no cover - older typer uses click itself
-    from click.exceptions import ClickException
-
-    NoArgsIsHelpError = ()  # type: ignore[assignment]
-Abort = typer.Abort
-
-app = typer.Typer(
-    name="eagle",
-    help="EAGLE visual query localization and Ego4D VQ2D/VQ3D batch toolkit.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-)
+_APP: Any = None
 
 
-def _register_all() -> None:
+def _build_app() -> Any:
+    import typer
+
     from eagle_cli.cli import compare, evaluate, plot, predict, preprocess, report, synth
 
+    app = typer.Typer(
+        name="eagle",
+        help="EAGLE visual query localization and Ego4D VQ2D/VQ3D batch toolkit.",
+        no_args_is_help=True,
+        pretty_exceptions_enable=False,
+        add_completion=False,
+    )
     for mod in (evaluate, compare, report, synth, preprocess, predict, plot):
         mod.register(app)
+    return app
 
 
-_register_all()
+def __getattr__(name: str) -> Any:  # `from eagle_cli.cli.main import app` still works
+    global _APP
+    if name == "app":
+        if _APP is None:
+            _APP = _build_app()
+        return _APP
+    raise AttributeError(name)
 
 
-def run_cli(argv: list[str] | None = None) -> int:
-    """Run the CLI and return its exit code; user errors are printed, never raised."""
+def _run_typer(argv: list[str] | None) -> int:
+    import typer
+
+    try:  # typer >= 0.29 vendors click
+        from typer._click.exceptions import ClickException, NoArgsIsHelpError
+    except ImportError:  # pragma: no cover - older typer uses click itself
+        from click.exceptions import ClickException
+
+        NoArgsIsHelpError = ()  # type: ignore[assignment]
     try:
-        rv = app(args=argv, prog_name="eagle", standalone_mode=False)
-    except EagleError as exc:
-        print(f"error: {exc.render()}", file=sys.stderr)
-        return exc.exit_code
+        rv = __getattr__("app")(args=argv, prog_name="eagle", standalone_mode=False)
     except NoArgsIsHelpError as exc:  # type: ignore[misc]
         exc.show()
         return 0
-    except Abort:
+    except typer.Abort:
         print("aborted", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
         return 130
     except ClickException as exc:
         exc.show()
         return exc.exit_code
     return rv if isinstance(rv, int) else 0
+
+
+def run_cli(argv: list[str] | None = None) -> int:
+    """Run the CLI and return its exit code; user errors are printed, never raised."""
+    from eagle_cli.cli.fast_evaluate import try_run
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if try_run(args):
+            return 0
+        return _run_typer(args)
+    except EagleError as exc:
+        print(f"error: {exc.render()}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 def main() -> None:
