@@ -74,7 +74,8 @@ def test_fast_command_line_parser_takes_only_plain_command_lines():
     assert parse(["--gt", "g.json", "--pred=p.json", "--bootstrap", "5", "--allow-missing"]) == {
         "gt": Path("g.json"), "pred": Path("p.json"), "bootstrap": 5, "allow_missing": True}
     gp = ["--gt", "g", "--pred", "p"]
-    for argv in ([*gp, "--help"], ["--gt", "g"], [*gp, "-x"], [*gp, "--bootstrap", "-1"], [*gp, "--seed", "x"],
+    for argv in ([*gp, "--help"], ["--gt", "g"], [*gp, "-x"], [*gp, "--bootstrap", "-1"],
+                 [*gp, "--seed", "x"],
                  ["--gt", "--pred", "p"], [*gp, "--allow-missing=1"]):
         assert parse(argv) is None, argv
 
