@@ -1,6 +1,7 @@
 # eagle-vq: two commands set everything up.
 #   make test   - create .venv if needed, install, run the test suite
 #   make demo   - create .venv if needed, install, run the main job on the bundled dataset
+#   make regression-update - rerun the CI regression pipeline, rewrite its baseline and the README numbers
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -8,7 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= data/demo
 
-.PHONY: setup test demo bench bench-quick lint clean-demo
+.PHONY: setup test demo bench bench-quick lint clean-demo regression-update
 
 $(STAMP): pyproject.toml
 	@bash scripts/system_deps.sh
@@ -31,6 +32,9 @@ bench: $(STAMP)
 
 bench-quick: $(STAMP)
 	$(BIN)/python bench/run_all.py --quick
+
+regression-update: $(STAMP)
+	$(BIN)/python scripts/regression_update.py --variants
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

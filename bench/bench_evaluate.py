@@ -2,8 +2,11 @@
 
 Generates a realistic VQ2D GT / prediction pair (tracks of 1-25 boxes, float GT coordinates, integer
 predicted boxes as the official writer casts them, a share of invalid query sets and tied scores) with
-4,700 queries (the val split's size) and 50,000 queries, then times `eagle evaluate vq2d` in a
-subprocess and `evaluate_vq2d` in-process. Run alone: `python bench/bench_evaluate.py [--quick]`.
+4,673 queries (the val split's size) and 50,000 queries, then times `eagle evaluate vq2d` in a
+subprocess and `evaluate_vq2d` in-process. The target for 4.7k queries is 0.3 s wall, 120 MiB.
+When the official environment is present (EGO4D_VQ2D_PYTHON: a python with numpy < 1.24, pandas;
+EGO4D_VQ2D_SCRIPT: episodic-memory/VQ2D/evaluate_vq.py), the official scorer is timed on the same
+files and the ratio official / ours is reported. Run alone: `python bench/bench_evaluate.py [--quick]`.
 """
 
 from __future__ import annotations
@@ -130,10 +133,12 @@ def make_vq2d_pair(n_queries: int, seed: int = 0, tie_fraction: float = 0.3) -> 
     return gt, pred
 
 
-def _time_process(gt_path: Path, pred_path: Path, repeats: int) -> tuple[float, float, float]:
-    """-> (median wall s, median user+sys CPU s, max peak RSS MiB) of the `eagle evaluate vq2d` process."""
+def _time_process(gt_path: Path, pred_path: Path, repeats: int,
+                  cmd: list[str] | None = None) -> tuple[float, float, float]:
+    """-> (median wall s, median user+sys CPU s, max peak RSS MiB) of the `eagle evaluate vq2d` process
+    (or of `cmd`)."""
     eagle = Path(sys.executable).parent / "eagle"
-    cmd = [str(eagle), "evaluate", "vq2d", "--gt", str(gt_path), "--pred", str(pred_path)]
+    cmd = cmd or [str(eagle), "evaluate", "vq2d", "--gt", str(gt_path), "--pred", str(pred_path)]
     walls, cpus, rss = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -152,7 +157,8 @@ def run(quick: bool = False) -> list[dict]:
     from eval.vq2d import evaluate_vq2d
 
     rows: list[dict] = []
-    sizes = [4700] if quick else [4700, 50000]
+    sizes = [4673] if quick else [4673, 50000]
+    official_py, official_script = os.environ.get("EGO4D_VQ2D_PYTHON"), os.environ.get("EGO4D_VQ2D_SCRIPT")
     with tempfile.TemporaryDirectory() as td:
         for n in sizes:
             gt, pred = make_vq2d_pair(n, seed=n)
@@ -166,6 +172,14 @@ def run(quick: bool = False) -> list[dict]:
                 {"bench": "evaluate", "metric": f"{tag}_process_cpu", "value": cpu, "unit": "s"},
                 {"bench": "evaluate", "metric": f"{tag}_process_peak_rss", "value": rss, "unit": "MiB"},
             ]
+            if official_py and official_script and n <= 5000:
+                cmd = [official_py, official_script, "--gt-file", str(gp), "--pred-file", str(pp)]
+                o_wall, o_cpu, o_rss = _time_process(gp, pp, repeats=3, cmd=cmd)
+                for metric, value, unit in (("official_process_wall", o_wall, "s"),
+                                            ("official_peak_rss", o_rss, "MiB"),
+                                            ("official_over_ours_wall", o_wall / wall, "x")):
+                    rows.append({"bench": "evaluate", "metric": f"{tag}_{metric}", "value": value,
+                                 "unit": unit})
             t0, c0 = time.perf_counter(), time.process_time()
             evaluate_vq2d(gt, pred)
             rows += [

@@ -1,75 +1,86 @@
-"""CI metric regression: the whole pipeline on a small fixed synthetic dataset.
+"""CI metric gate: the whole pipeline on the fixed regression set against tests/regression/baseline.json.
 
-synth (fixed seed, deterministic) -> preprocess -> predict vq2d (EAGLE and template) -> evaluate vq2d
--> predict vq3d (given geometry) -> evaluate vq3d. The metrics must not fall below the floors in
-tests/regression/metric_floors.json. The floors were set from a measured run minus a small margin
-(see the file's "measured" block); raise them when the model improves, never lower them silently.
+The baseline holds the exact metrics, the config hashes and the dataset (seed and annotation hash);
+a metric that moves beyond the tolerance derived in tests/regression_gate.py fails the gate, an
+improvement is reported (a warning) and should be locked in with `make regression-update`, the only
+way the baseline changes. A deliberately degraded model (no O_AMM) must trip the gate.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
+import warnings
 
 import pytest
 
 from eagle_cli.cli.main import run_cli
-from eagle_cli.synth.generate import generate_dataset
+from tests.regression_gate import (
+    BASELINE,
+    DATASET,
+    compare_with_baseline,
+    dataset_hash,
+    run_pipeline,
+    within,
+)
 
-FLOORS = Path(__file__).parent / "regression" / "metric_floors.json"
-DATASET = {
-    "clips": 3,
-    "queries_per_clip": 2,
-    "resolution": (640, 360),
-    "num_frames": (70, 90),
-    "seed": 11,
-    "difficulty": "medium",
-}
+UPDATE = "if the change is intended, run `make regression-update` and commit the baseline"
+
+
+@pytest.fixture(scope="module")
+def baseline() -> dict:
+    return json.loads(BASELINE.read_text())
 
 
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory) -> dict:
     root = tmp_path_factory.mktemp("regression")
-    data, cache, out = root / "synth", root / "cache", root / "out"
-    generate_dataset(data, **DATASET)
-    ann = str(data / "vq_val.json")
-    assert run_cli(["preprocess", "--annotations", ann, "--clips", str(data / "clips"), "--out", str(cache),
-                    "--workers", "1"]) == 0
-    metrics: dict = {}
-    for method in ("eagle", "template"):
-        pred = out / f"pred_{method}.json"
-        assert run_cli(["predict", "vq2d", "--annotations", ann, "--cache", str(cache), "--out", str(pred),
-                        "--method", method, "--workers", "1", "--quiet"]) == 0
-        mj = out / f"metrics_{method}.json"
-        assert run_cli(["evaluate", "vq2d", "--gt", ann, "--pred", str(pred), "--json", str(mj)]) == 0
-        metrics[f"vq2d_{method}"] = json.loads(mj.read_text())
-    res = out / "results_vq3d.json"
-    assert run_cli(["predict", "vq3d", "--annotations", str(data / "vq3d_val.json"),
-                    "--mapping", str(data / "mapping_vq2d_to_vq3d_queries_annotations_val.json"),
-                    "--vq2d-pred", str(out / "pred_eagle.json"), "--vq2d-annotations", ann,
-                    "--cache", str(cache), "--geometry", "given", "--geometry-dir", str(data / "geometry"),
-                    "--out", str(res), "--quiet"]) == 0
-    m3 = out / "metrics_vq3d.json"
-    assert run_cli(["evaluate", "vq3d", "--results", str(res), "--json", str(m3)]) == 0
-    metrics["vq3d_eagle"] = json.loads(m3.read_text())
-    (out / "all_metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
-    return {"metrics": metrics, "ann": data / "vq_val.json", "cache": cache, "out": out}
+    r = run_pipeline(root)
+    r["root"] = root
+    print(json.dumps(r["metrics"], indent=2))
+    return r
 
 
-def test_metrics_do_not_regress(pipeline):
-    metrics = pipeline["metrics"]
-    floors = json.loads(FLOORS.read_text())["floors"]
-    failures = []
-    for group, keys in floors.items():
-        for key, bound in keys.items():
-            value = metrics[group][key]
-            if key == "L2":  # lower is better: the floor is a ceiling
-                if not value <= bound:
-                    failures.append(f"{group}.{key} = {value:.4f} > ceiling {bound}")
-            elif not value >= bound:
-                failures.append(f"{group}.{key} = {value:.4f} < floor {bound}")
-    assert not failures, "metric regression:\n" + "\n".join(failures)
+def test_dataset_and_config_are_the_baselines(pipeline, baseline):
+    assert baseline["dataset"] == DATASET, f"regression_gate.DATASET differs from the baseline; {UPDATE}"
+    assert dataset_hash(pipeline["paths"]["ann"]) == baseline["dataset_sha256"], (
+        f"the synthetic generator now makes another dataset from seed {DATASET['seed']}; {UPDATE}")
+    assert pipeline["config_hash"] == baseline["config_hash"], (
+        f"default config changed: {pipeline['config_hash']} vs baseline {baseline['config_hash']}; {UPDATE}")
+
+
+def test_metrics_hold_the_baseline(pipeline, baseline):
+    worse, better = compare_with_baseline(pipeline["metrics"], baseline)
+    if better:
+        warnings.warn("metric improvement(s) over the baseline:\n" + "\n".join(better) + f"\n({UPDATE})",
+                      stacklevel=1)
+    assert not worse, "metric regression beyond the tolerance:\n" + "\n".join(worse) + f"\n({UPDATE})"
+
+
+def test_a_degraded_model_trips_the_gate(pipeline, baseline):
+    # same dataset and cache, EAGLE without its appearance memory (the paper's 'w/o O_AMM' ablation)
+    bad = run_pipeline(pipeline["root"], overrides=("amm.enabled=false",), methods=("eagle",),
+                       with_vq3d=False, out_name="out_no_amm")
+    only_eagle = {**baseline, "metrics": {"vq2d_eagle": baseline["metrics"]["vq2d_eagle"]}}
+    worse, _ = compare_with_baseline(bad["metrics"], only_eagle)
+    assert worse, f"the gate let a model without O_AMM through: {bad['metrics']['vq2d_eagle']}"
+    assert all(line.startswith("vq2d_eagle.") for line in worse)
+
+
+def test_gate_tolerance_and_directions():
+    base = {"metrics": {"vq2d_eagle": {"tAP_25": 0.5, "recovery": 26.0, "num_queries": 6},
+                        "vq3d_eagle": {"L2": 1.0, "angle": float("nan")}}}
+    same = {"vq2d_eagle": {"tAP_25": 0.5 * (1 + 5e-7), "recovery": 26.0, "num_queries": 6},
+            "vq3d_eagle": {"L2": 1.0 + 6.4e-9, "angle": float("nan")}}
+    assert compare_with_baseline(same, base) == ([], [])
+    moved = {"vq2d_eagle": {"tAP_25": 0.5 - 1 / 36, "recovery": 27.0, "num_queries": 5},
+             "vq3d_eagle": {"L2": 0.9, "angle": 0.1}}
+    worse, better = compare_with_baseline(moved, base)
+    assert [w.split(" ")[0] for w in worse] == [
+        "vq2d_eagle.tAP_25", "vq2d_eagle.num_queries", "vq3d_eagle.angle"]
+    # L2: lower is better
+    assert [b.split(" ")[0] for b in better] == ["vq2d_eagle.recovery", "vq3d_eagle.L2"]
+    assert not within(0.5 * (1 + 2e-6), 0.5) and within(0.0, 1e-13)
+    assert compare_with_baseline({}, base)[0][0].startswith("vq2d_eagle.tAP_25: missing")
 
 
 def test_every_query_is_scored(pipeline):
@@ -84,8 +95,9 @@ def test_plot_writes_score_curves_and_overlays(pipeline, tmp_path):
     import cv2
 
     pics = tmp_path / "plots"
-    assert run_cli(["plot", "vq2d", "--annotations", str(pipeline["ann"]), "--pred",
-                    str(pipeline["out"] / "pred_eagle.json"), "--cache", str(pipeline["cache"]),
+    assert run_cli(["plot", "vq2d", "--annotations", str(pipeline["paths"]["ann"]), "--pred",
+                    str(pipeline["paths"]["out"] / "pred_eagle.json"),
+                    "--cache", str(pipeline["paths"]["cache"]),
                     "--out", str(pics)]) == 0
     n = pipeline["metrics"]["vq2d_eagle"]["num_queries"]
     scores = sorted(pics.glob("*_scores.png"))
