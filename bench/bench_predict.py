@@ -44,7 +44,7 @@ VARIANTS: dict[str, list[str]] = {
     "single_candidate": ["fusion.candidates=1"],
     "no_verify_gate": ["amm.admit_verify=0"],
     "no_verification": ["fusion.score=s_conf"],  # no v at all: s_conf ranks, and the v gate is off
-    "eagle_fhog": ["backbone.name=fhog"],  # the weight-free backbone
+    "eagle_fhog": ["backbone.name=fhog", "glm.response_floor=0.4"],  # the previous weight-free default
     "template_features": ["method=template", "template.features=backbone"],  # same features as EAGLE
     "template": ["method=template"],  # pixel NCC
 }
@@ -62,16 +62,36 @@ QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features"
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
 
-def make_dataset(root: Path, quick: bool) -> Path:
+# benchmark sets: name -> (clips, frames, seed) of `eagle synth`, or the spliced real plans
+SETS = {
+    "synth42": ("14", "150-250", "7"),  # the 42-query accuracy report
+    "quick": ("3", "60-90", "7"),
+    "ablation105": ("35", "100-150", "23"),  # >= 100 queries, for paired tests of the ablations
+    "real_heldout": "heldout",  # 22 queries on DAVIS sequences no setting was tuned on
+    "real_dev": "dev",  # the 7 default real plans (tuned on)
+}
+
+
+def make_dataset(root: Path, quick: bool, kind: str | None = None) -> Path:
     from eagle_cli.cli.main import run_cli
 
+    kind = kind or ("quick" if quick else "synth42")
     ds = root / "synth"
-    clips, frames = ("3", "60-90") if quick else ("14", "150-250")
-    # --workers 1: in-process generation (a spawned pool hung here once under heavy machine load)
-    synth = f"synth --out {ds} --clips {clips} --queries-per-clip 3 --frames {frames} --resolution 640x360"
-    rc = run_cli([*synth.split(), "--difficulty", "medium", "--seed", "7", "--workers", "1"])
-    if rc != 0:
-        raise RuntimeError("eagle synth failed")
+    if isinstance(SETS[kind], str):
+        import os
+
+        from eagle_cli.datasets import build_spliced_dataset
+
+        real = Path(os.environ.get("EAGLE_SHARED", HERE.parent.parent / "shared")) / "data" / "real"
+        build_spliced_dataset(real, ds, seed=0, plan_set=SETS[kind])
+    else:
+        clips, frames, seed = SETS[kind]
+        # --workers 1: in-process generation (a spawned pool hung here once under heavy machine load)
+        synth = f"synth --out {ds} --clips {clips} --queries-per-clip 3 --frames {frames}"
+        synth += " --resolution 640x360"
+        rc = run_cli([*synth.split(), "--difficulty", "medium", "--seed", seed, "--workers", "1"])
+        if rc != 0:
+            raise RuntimeError("eagle synth failed")
     ann, cache = ds / "vq_val.json", ds / "cache"
     rc = run_cli(["preprocess", "--annotations", str(ann), "--clips", str(ds / "clips"), "--out", str(cache),
                   "--workers", "1", "--quiet"])
@@ -127,6 +147,66 @@ def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
                         gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
                         hits += box is not None and box_iou_xyxy(box, gt) >= threshold
     return hits / total if total else float("nan")
+
+
+def query_hit_rates(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, float]:
+    """Per query (QuerySpec.key) with GT frames in its search window: the fraction of those frames whose
+    box has IoU >= threshold (the per-query form of `frame_hit_rate`, for paired tests)."""
+    from eagle_cli.model.runner import iter_query_specs, record_path
+
+    annotations = json.loads(ann.read_text())
+    specs = {s.key: s for s in iter_query_specs(annotations)}
+    rates = {}
+    for video in annotations["videos"]:
+        for clip in video["clips"]:
+            for ai, a in enumerate(clip["annotations"]):
+                for qid, qs in a["query_sets"].items():
+                    key = f"{clip['clip_uid']}/{ai}_{qid}"
+                    if key not in specs:
+                        continue
+                    rec = json.loads(record_path(out, specs[key]).read_text())
+                    boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
+                    hits = []
+                    for r in qs["response_track"]:
+                        if r["frame_number"] not in boxes:
+                            continue
+                        b = boxes[r["frame_number"]]
+                        gt_box = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
+                        hits.append(b is not None and box_iou_xyxy(b, gt_box) >= threshold)
+                    if hits:
+                        rates[key] = sum(hits) / len(hits)
+    return rates
+
+
+def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = "eagle") -> list[dict]:
+    """Paired tests of `other` against `base` over queries: the sign test on success (stIoU >= 0.05) and
+    Wilcoxon on stIoU (eval.stats, as `eagle compare`), and Wilcoxon on the per-query GT-frame hit rate."""
+    import numpy as np
+
+    from eval.stats import compare_vq2d, wilcoxon_p
+    from eval.vq2d import evaluate_vq2d
+
+    gt = json.loads(ann.read_text())
+    ra = evaluate_vq2d(gt, json.loads(base.read_text()))
+    rb = evaluate_vq2d(gt, json.loads(other.read_text()))
+    cmp = compare_vq2d(ra, rb, n_boot=0, a_name=base_name, b_name=name)
+    ha, hb = query_hit_rates(ann, base), query_hit_rates(ann, other)
+    keys = sorted(set(ha) & set(hb))
+    dh = np.array([hb[k] - ha[k] for k in keys])
+    succ = cmp["metrics"]["success"]["sign_test"]
+    row = {"bench": BENCH, "variant": name, "versus": base_name, "queries": cmp["num_queries"]}
+    values = {
+        "success_better": (succ["better"], "queries"),
+        "success_worse": (succ["worse"], "queries"),
+        "success_sign_p": (succ["p"], "p"),
+        "stiou_wilcoxon_p": (cmp["metrics"]["stAP"]["wilcoxon_p"], "p"),
+        "hits_diff": (100 * float(dh.mean()) if dh.size else 0.0, "pts"),
+        "hits_wilcoxon_p": (wilcoxon_p(dh), "p"),
+    }
+    return [
+        {**row, "metric": f"{name}.vs_{base_name}.{k}", "value": float(v), "unit": u}
+        for k, (v, u) in values.items()
+    ]
 
 
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
@@ -194,7 +274,11 @@ def backbone_rows(quick: bool) -> list[dict]:
 
 
 def run(
-    quick: bool, keep: str | None = None, variants: list[str] | None = None, workers: int = 1
+    quick: bool,
+    keep: str | None = None,
+    variants: list[str] | None = None,
+    workers: int = 1,
+    dataset: str | None = None,
 ) -> list[dict]:
     from eagle_cli.config import EagleConfig
     from eagle_cli.model.runner import iter_query_specs, predict_vq2d
@@ -204,7 +288,7 @@ def run(
     tmp.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = backbone_rows(quick)
     try:
-        ds = tmp / "synth" if (tmp / "synth" / "cache").is_dir() else make_dataset(tmp, quick)
+        ds = tmp / "synth" if (tmp / "synth" / "cache").is_dir() else make_dataset(tmp, quick, dataset)
         gt = json.loads((ds / "vq_val.json").read_text())
         default = QUICK_VARIANTS if quick else list(VARIANTS)
         names = [v for v in variants if v in VARIANTS] if variants else default
@@ -236,6 +320,9 @@ def run(
             rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
             for stage, ms in sorted(stage_ms_per_frame(out).items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
+            ref = tmp / "pred" / "eagle.json"
+            if name != "eagle" and ref.is_file():
+                rows += paired_rows(ds / "vq_val.json", ref, out, name)
         for name, (base_name, key, overrides) in POST_VARIANTS.items():
             out = tmp / "pred" / f"{base_name}.json"
             if variants is not None and name not in variants and base_name not in variants:
@@ -262,10 +349,16 @@ def main() -> int:
         "--variants", nargs="*", default=None, choices=[*VARIANTS, *POST_VARIANTS], help="subset to run"
     )
     ap.add_argument("--workers", type=int, default=1, help="query processes per variant")
+    ap.add_argument("--dataset", choices=list(SETS), default=None, help="set to build (default synth42)")
+    ap.add_argument("--json", default=None, help="also write the rows to this file")
     args = ap.parse_args()
-    rows = run(args.quick, args.keep, args.variants, args.workers)
+    rows = run(args.quick, args.keep, args.variants, args.workers, args.dataset)
     for r in rows:
         print(f"{r['metric']:<48s} {r['value']:>10.3f} {r['unit']}")
+    if args.json:
+        from eagle_cli.utils.io import atomic_write_json
+
+        atomic_write_json(Path(args.json), {"bench": BENCH, "dataset": args.dataset, "rows": rows}, indent=2)
     return 0
 
 

@@ -45,8 +45,9 @@ class BackboneConfig(_Section):
         "(dinov2_vit{s,b}14_pretrain.pth), or a MobileNetV2 file replacing the wheel's",
     )
     mobilenet_taps: Literal["s8", "s16", "s8+s16", "s4+s8", "s4+s8+s16"] = Field(
-        "s8", description="MobileNetV2 layers used: stride 4 (24 ch), 8 (32 ch), 16 (96 ch); a combination "
-        "is resampled to its finest grid and concatenated (s8+s16: 128 ch at stride 8)"
+        "s4+s8", description="MobileNetV2 layers used: stride 4 (24 ch), 8 (32 ch), 16 (96 ch); a "
+        "combination is resampled to its finest grid and concatenated (s4+s8: 56 ch at stride 4; tuned on "
+        "the dev sets: GT-frame hits 45 -> 66 % on synth dev against s8 alone)"
     )
     resnet_taps: Literal["s8", "s16", "s8+s16"] = Field(
         "s8", description="ResNet layers used: layer2 (stride 8), layer3 (stride 16), or both on the "
@@ -141,7 +142,9 @@ class GLMConfig(_Section):
         3.0, description="sw_G inside the target box scaled by snapshot_scale (1 elsewhere)"
     )
     response_floor: float = Field(
-        0.4, description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1)"
+        0.0, description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1) (0.4 was "
+        "tuned for fhog; on MobileNetV2 features any floor left target frames without a box: dev hits 45 % "
+        "at 0, 43 % at 0.2, 38 % at 0.4)"
     )
     rescan_floor: float = Field(
         0.0, description="a query whose scan finds no box in any frame is scanned once more with this "
@@ -269,7 +272,7 @@ class RunnerConfig(_Section):
         0, ge=0, description="torch threads in a single-process run (0 = torch default)"
     )
     feature_cache_mb: int = Field(
-        1024, ge=0, description="per process: a clip's backbone features kept in memory and shared by its "
+        2048, ge=0, description="per process: a clip's backbone features kept in memory and shared by its "
         "queries (model/features.py; 0 = recompute for every query)"
     )
 

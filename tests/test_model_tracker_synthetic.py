@@ -1,4 +1,4 @@
-"""End to end: EAGLE (weight-free fhog backbone, GrabCut initial mask) on small synthetic sequences.
+"""End to end: EAGLE (default MobileNetV2 backbone, GrabCut initial mask) on small synthetic sequences.
 
 The object (see tests/model_sequence.py) is present in frames [4, 14) and [22, 34) of 40 and
 pasted at random positions and scales 0.8-1.25 on a panning textured background.
@@ -43,9 +43,8 @@ def test_object_found_and_scores_separate_presence(seed: int, scan: str) -> None
 
 
 def test_a_scan_without_any_box_is_rescanned_with_the_lower_floor(monkeypatch) -> None:
-    """A query whose calibrated GLM map is 0 everywhere at the default floor (forced here) gets no box
-    in any frame; the rescan at `glm.rescan_floor` finds the object, and turning it off keeps the
-    empty answer."""
+    """A query whose calibrated GLM map is 0 everywhere at a 0.4 floor (forced here) gets no box in any
+    frame; the rescan at `glm.rescan_floor` finds the object, and turning it off keeps the empty answer."""
     from eagle_cli.model import glm
 
     real = glm.LocalisationModel.calibrate
@@ -56,9 +55,10 @@ def test_a_scan_without_any_box_is_rescanned_with_the_lower_floor(monkeypatch) -
     monkeypatch.setattr(glm.LocalisationModel, "calibrate", silent_at_default_floor)
     seq = make_sequence(seed=0)
     query = make_query(seq, crop_frame=8, query_frame=40)
-    off = EagleLocalizer(EagleConfig().with_overrides(["glm.rescan_floor=0.4"])).localize(query)
+    floor = ["glm.response_floor=0.4"]
+    off = EagleLocalizer(EagleConfig().with_overrides([*floor, "glm.rescan_floor=0.4"])).localize(query)
     assert not np.isfinite(off.boxes).any() and off.timings["rescan"] == 0.0
-    on = EagleLocalizer(EagleConfig()).localize(query)
+    on = EagleLocalizer(EagleConfig().with_overrides([*floor, "glm.rescan_floor=0.0"])).localize(query)
     assert on.timings["rescan"] == 1.0 and on.timings["total"] > 0
     ious = [
         box_iou(b, seq.gt_boxes[f]) if np.isfinite(b).all() else 0.0

@@ -219,3 +219,22 @@ def test_bad_input_is_a_clear_error(tmp_path: Path, shared: Path) -> None:
     (tmp_path / "o4" / "vq_val.json").write_text("{}")
     with pytest.raises(InputError, match="already exists"):
         build_spliced_dataset(real, tmp_path / "o4", clips=["car-shadow__blackswan"])
+
+
+def test_heldout_plans_never_touch_the_tuning_sequences(shared: Path) -> None:
+    """The held-out real set: 22 valid plans, 11 targets with two distractors each, none of them a
+    sequence the model was tuned on, and no distractor that is its own target."""
+    from eagle_cli.datasets.real_splice import DEV_SEQUENCES, HELDOUT_PLANS, RealSources, check_plan
+
+    sources = RealSources(shared / "data" / "real")
+    assert len(HELDOUT_PLANS) == 22 and len({p.name for p in HELDOUT_PLANS}) == 22
+    used = set()
+    for plan in HELDOUT_PLANS:
+        check_plan(plan, sources)
+        a, b = plan.segments[0].sequence, plan.segments[1].sequence
+        assert a != b
+        used |= {a, b}
+    assert not used & set(DEV_SEQUENCES)
+    assert len({p.target for p in HELDOUT_PLANS}) == 11
+    davis = {d.name for d in (shared / "data" / "real" / "davis2016").iterdir() if d.is_dir()}
+    assert used | (set(DEV_SEQUENCES) - {"vot_bag"}) <= davis and len(davis) == 20
