@@ -82,10 +82,14 @@ def readme_block(b: dict) -> str:
     fmt = "tAP25 {tAP_25:.3f} / stAP25 {stAP_25:.3f} / recovery {recovery:.2f} % / success {success:.1f} %"
     line = (f"CI metric gate (`tests/regression/baseline.json`, `make regression-update`, "
             f"{b['updated']}): on the {e['num_queries']}-query regression set EAGLE scores "
-            f"{fmt.format(**e)}, the template {fmt.format(**t)}")
+            f"{fmt.format(**e)}, the pixel template {fmt.format(**t)}")
+    tf = m.get("vq2d_template_features")
+    if tf:
+        line += f", the template on EAGLE's features {fmt.format(**tf)}"
     if v:
         line += f"; VQ3D L2 {v['L2']:.3f} m, Succ* {v['success_star']:.1f} %"
-    return line + f". Config hashes {b['config_hash']['eagle']} (EAGLE), {b['config_hash']['template']}."
+    hashes = ", ".join(f"{h} ({k})" for k, h in b["config_hash"].items())
+    return line + f". Config hashes {hashes}."
 
 
 def main() -> None:

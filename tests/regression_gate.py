@@ -34,13 +34,20 @@ DATASET: dict[str, Any] = {
     "seed": 11,
     "difficulty": "medium",
 }
-METHODS = ("eagle", "template")
+METHODS = ("eagle", "template", "template_features")
+# each method's `eagle predict vq2d` options: the template on pixels, and on EAGLE's own backbone features
+METHOD_ARGS = {
+    "eagle": ["--method", "eagle"],
+    "template": ["--method", "template"],
+    "template_features": ["--method", "template", "--backbone", "mobilenetv2"],
+}
 LOWER_IS_BETTER = {"L2", "angle"}
 TOL_REL = 1e-6
 TOL_ABS = 1e-12
 GATED = {  # metrics the gate checks, per group (num_queries is checked exactly)
     "vq2d_eagle": ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries"),
     "vq2d_template": ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries"),
+    "vq2d_template_features": ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries"),
     "vq3d_eagle": ("L2", "angle", "success", "success_star", "qwp", "num_queries"),
 }
 
@@ -77,7 +84,7 @@ def run_pipeline(
         pred = out / f"pred_{method}.json"
         sets = [a for o in overrides for a in ("--set", o)] if method == "eagle" else []
         cli(["predict", "vq2d", "--annotations", ann, "--cache", str(cache), "--out", str(pred),
-             "--method", method, "--workers", "1", "--quiet", *sets])
+             *METHOD_ARGS[method], "--workers", "1", "--quiet", *sets])
         hashes[method] = json.loads(Path(f"{pred}.config.json").read_text())["config_hash"]
         mj = out / f"metrics_{method}.json"
         cli(["evaluate", "vq2d", "--gt", ann, "--pred", str(pred), "--json", str(mj)])

@@ -1,0 +1,108 @@
+"""Write the accuracy report's tables from bench/results/predict_<set>.json into docs/readme/75-accuracy.md
+(between the `<!-- accuracy-tables -->` markers), then rebuild the README. The numbers in the report are
+generated, never typed. Usage: python scripts/accuracy_tables.py
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+PART = ROOT / "docs" / "readme" / "75-accuracy.md"
+MARK = re.compile(r"(<!-- accuracy-tables -->\n).*?(\n<!-- /accuracy-tables -->)", re.S)
+
+SETS = {
+    "synth42": "42-query synth bench (seed 7, 14 clips, 150-250 frames)",
+    "real_heldout": "held-out real set (22 queries, 11 DAVIS sequences never tuned on)",
+    "real_dev": "real dev set (7 queries; tuned on)",
+    "ablation105": "ablation set (105 synth queries, seed 23, 35 clips, 100-150 frames)",
+}
+LABELS = {
+    "eagle": "**EAGLE** (default: MobileNetV2 s4+s8)",
+    "no_amm_memory": "w/o O_AMM (`amm.enabled=false`)",
+    "no_glm_memory": "w/o O_GLM (`glm.enabled=false`)",
+    "no_verification": "w/o verification (`fusion.score=s_conf`: no v, no v gate)",
+    "eagle_fhog": "EAGLE on fhog (the previous weight-free default)",
+    "template_features": "template on the same features (`--method template --backbone mobilenetv2`)",
+    "template": "template on pixels (`--method template`)",
+}
+
+
+def rows_by_metric(path: Path) -> dict[str, float]:
+    return {r["metric"]: float(r["value"]) for r in json.loads(path.read_text())["rows"]}
+
+
+def variants_in(m: dict[str, float]) -> list[str]:
+    found = {k.split(".")[0] for k in m if k.endswith(".tAP_25")}
+    return [v for v in LABELS if v in found]
+
+
+def main_table(m: dict[str, float]) -> list[str]:
+    lines = ["| variant | tAP25 | stAP25 | recovery % | success % | GT-frame hits % | frames / CPU-s |",
+             "|---|---|---|---|---|---|---|"]
+    for v in variants_in(m):
+        lines.append(
+            f"| {LABELS[v]} | {m[f'{v}.tAP_25']:.3f} | {m[f'{v}.stAP_25']:.3f} | {m[f'{v}.recovery']:.1f} | "
+            f"{m[f'{v}.success']:.1f} | {m[f'{v}.gt_frame_hit50']:.1f} | {m[f'{v}.frames_per_cpu_s']:.1f} |"
+        )
+    return lines
+
+
+def paired_table(m: dict[str, float]) -> list[str]:
+    rows = [v for v in variants_in(m) if f"{v}.vs_eagle.success_sign_p" in m]
+    if not rows:
+        return []
+    lines = ["| against EAGLE | success: queries better / worse for it (sign p) | stIoU Wilcoxon p | "
+             "GT-frame hits, mean per-query change (Wilcoxon p) |", "|---|---|---|---|"]
+    for v in rows:
+        p = f"{v}.vs_eagle."
+        lines.append(
+            f"| {LABELS[v]} | {m[p + 'success_better']:.0f} / {m[p + 'success_worse']:.0f} "
+            f"(p = {m[p + 'success_sign_p']:.3g}) | {m[p + 'stiou_wilcoxon_p']:.3g} | "
+            f"{m[p + 'hits_diff']:+.1f} pts (p = {m[p + 'hits_wilcoxon_p']:.3g}) |"
+        )
+    return lines
+
+
+def stage_line(m: dict[str, float]) -> str:
+    keys = ("backbone", "glm", "update", "mask_box", "amm", "verify", "init", "fusion", "read")
+    parts = [f"{k} {m[f'eagle.ms_per_frame.{k}']:.1f}" for k in keys if f"eagle.ms_per_frame.{k}" in m]
+    total = m.get("eagle.ms_per_frame.total_cpu", float("nan"))
+    return (f"EAGLE CPU per processed frame, ms: {', '.join(parts)}; total {total:.1f}; "
+            f"{m['eagle.frames_per_wall_s']:.1f} frames/s wall with `--workers 2`.")
+
+
+def build() -> str:
+    out: list[str] = []
+    for name, title in SETS.items():
+        path = RESULTS / f"predict_{name}.json"
+        if not path.is_file():
+            continue
+        m = rows_by_metric(path)
+        n = next((r.get("queries") for r in json.loads(path.read_text())["rows"] if "queries" in r), "?")
+        out += [f"**{title}**, {n} queries (`bench/results/{path.name}`):", "", *main_table(m), ""]
+        paired = paired_table(m)
+        if paired:
+            out += ["Paired tests over the queries (`eval/stats.py`, as `eagle compare`):", "", *paired, ""]
+        if "eagle.ms_per_frame.backbone" in m:
+            out += [stage_line(m), ""]
+    return "\n".join(out).rstrip()
+
+
+def main() -> int:
+    text = PART.read_text(encoding="utf-8")
+    if not MARK.search(text):
+        print(f"{PART}: no <!-- accuracy-tables --> block", file=sys.stderr)
+        return 2
+    PART.write_text(MARK.sub(lambda mt: mt.group(1) + build() + mt.group(2), text), encoding="utf-8")
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "build_readme.py")], check=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
