@@ -279,9 +279,13 @@ def run(
     variants: list[str] | None = None,
     workers: int = 1,
     dataset: str | None = None,
+    resume: bool = False,
 ) -> list[dict]:
+    """Rows for every variant; `resume`: a variant whose finished PRED.json in `keep` was made with the
+    same config hash is scored from its files, not rerun (its CPU speed then comes from the records'
+    timings, and it has no wall-clock row)."""
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import iter_query_specs, predict_vq2d
+    from eagle_cli.model.runner import config_hash, iter_query_specs, predict_vq2d
     from eval.vq2d import evaluate_vq2d
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_predict_"))
@@ -295,30 +299,30 @@ def run(
         for name in names:
             cfg = EagleConfig().with_overrides([*VARIANTS[name], f"runner.workers={workers}"])
             out = tmp / "pred" / f"{name}.json"
-            s = predict_vq2d(ds / "vq_val.json", ds / "cache", out, cfg, overwrite=True, show_progress=False)
+            saved = Path(f"{out}.config.json")
+            done = resume and out.is_file() and saved.is_file() and (
+                json.loads(saved.read_text()).get("config_hash") == config_hash(cfg)
+            )
+            s = None
+            if not done:
+                s = predict_vq2d(
+                    ds / "vq_val.json", ds / "cache", out, cfg, overwrite=True, show_progress=False
+                )
             m = evaluate_vq2d(gt, json.loads(out.read_text())).metrics
-            base = {"bench": BENCH, "variant": name, "queries": s.num_queries}
+            stages = stage_ms_per_frame(out)
+            n_q = s.num_queries if s else len(list(iter_query_specs(gt)))
+            base = {"bench": BENCH, "variant": name, "queries": n_q}
             for k, unit in METRICS.items():
                 rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
-            rows.append(
-                {
-                    **base,
-                    "metric": f"{name}.frames_per_cpu_s",
-                    "value": s.frames_per_cpu_second,
-                    "unit": "frames/s",
-                }
-            )
-            rows.append(
-                {
-                    **base,
-                    "metric": f"{name}.frames_per_wall_s",
-                    "value": s.frames_per_second,
-                    "unit": "frames/s",
-                }
-            )
+            per_cpu = s.frames_per_cpu_second if s else 1e3 / max(stages.get("total_cpu", 0.0), 1e-9)
+            rows.append({**base, "metric": f"{name}.frames_per_cpu_s", "value": per_cpu, "unit": "frames/s"})
+            if s is not None:
+                wall = s.frames_per_second
+                metric = f"{name}.frames_per_wall_s"
+                rows.append({**base, "metric": metric, "value": wall, "unit": "frames/s"})
             hit = frame_hit_rate(ds / "vq_val.json", out)
             rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
-            for stage, ms in sorted(stage_ms_per_frame(out).items()):
+            for stage, ms in sorted(stages.items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
             ref = tmp / "pred" / "eagle.json"
             if name != "eagle" and ref.is_file():
@@ -351,8 +355,9 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=1, help="query processes per variant")
     ap.add_argument("--dataset", choices=list(SETS), default=None, help="set to build (default synth42)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
+    ap.add_argument("--resume", action="store_true", help="score finished variants in --keep, do not rerun")
     args = ap.parse_args()
-    rows = run(args.quick, args.keep, args.variants, args.workers, args.dataset)
+    rows = run(args.quick, args.keep, args.variants, args.workers, args.dataset, args.resume)
     for r in rows:
         print(f"{r['metric']:<48s} {r['value']:>10.3f} {r['unit']}")
     if args.json:

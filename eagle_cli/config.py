@@ -251,6 +251,10 @@ class TemplateConfig(_Section):
         "pixels", description="match RGB pixels (NCC, OpenCV) or the `backbone` features (cosine, "
         "model/feature_template.py): the template on EAGLE's own features"
     )
+    feature_cells: int = Field(
+        8, ge=1, description="features=backbone: frame and template features are resampled so that the "
+        "template's longer side spans at most this many cells (bounds the correlation cost)"
+    )
     scales: tuple[float, ...] = Field(
         (0.5, 0.71, 1.0, 1.41, 2.0), description="template scales relative to the crop box size"
     )

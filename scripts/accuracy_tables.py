@@ -73,8 +73,7 @@ def stage_line(m: dict[str, float]) -> str:
     keys = ("backbone", "glm", "update", "mask_box", "amm", "verify", "init", "fusion", "read")
     parts = [f"{k} {m[f'eagle.ms_per_frame.{k}']:.1f}" for k in keys if f"eagle.ms_per_frame.{k}" in m]
     total = m.get("eagle.ms_per_frame.total_cpu", float("nan"))
-    return (f"EAGLE CPU per processed frame, ms: {', '.join(parts)}; total {total:.1f}; "
-            f"{m['eagle.frames_per_wall_s']:.1f} frames/s wall with `--workers 2`.")
+    return f"EAGLE CPU per processed frame, ms: {', '.join(parts)}; total {total:.1f}."
 
 
 def build() -> str:

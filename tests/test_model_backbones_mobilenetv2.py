@@ -83,11 +83,16 @@ def test_a_wrong_file_lists_its_key_problems(tmp_path):
         mnv2.load_mobilenetv2(junk)
 
 
-def test_cli_names_the_missing_weights(tmp_path, capsys):
-    rc = run_cli(["predict", "vq2d", "--annotations", str(tmp_path / "a.json"), "--cache", str(tmp_path),
-                  "--out", str(tmp_path / "p.json"), "--weights", str(tmp_path / "missing.pt")])
+@pytest.mark.parametrize("flags", [["--weights", "missing.pt"], ["--backbone", "resnet18"]])
+def test_cli_names_the_missing_weights_before_any_work(tmp_path, capsys, flags):
+    ann = tmp_path / "a.json"
+    ann.write_text("{}")  # not even read: the weights are checked first
+    flags = [str(tmp_path / f) if f.endswith(".pt") else f for f in flags]
+    rc = run_cli(["predict", "vq2d", "--annotations", str(ann), "--cache", str(tmp_path),
+                  "--out", str(tmp_path / "p.json"), *flags])
     err = capsys.readouterr().err
-    assert rc == 2 and "error:" in err and "Traceback" not in err
+    assert rc == 2 and "error:" in err and "Traceback" not in err and "--weights" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # nothing written
 
 
 def _letterbox(img: np.ndarray, size: int = 448) -> tuple[np.ndarray, float, int, int]:

@@ -4,8 +4,11 @@ What EAGLE adds (memories, fusion, verification) is measured against this: the v
 matched by cosine correlation against every processed frame's features, multi-scale, with no memory.
 
 Per query: mu = per-channel mean of the crop frame's features (inside the letterbox's valid area); the
-template T is (F_crop - mu) inside the crop box's cells, resampled (bilinear) to each scale of
-`cfg.template.scales`. Per frame, with G = F_frame - mu, the score map at window position p is the cosine
+template T is (F_crop - mu) inside the crop box's cells. Both T and every frame's features are first
+resampled by one factor r <= 1 so that T's longer side spans at most `template.feature_cells` cells (the
+correlation cost would otherwise grow with the square of the object's size), then T is resampled
+(bilinear) to each scale of `cfg.template.scales`.
+Per frame, with G = F_frame - mu, the score map at window position p is the cosine
 <T, G_p> / (||T|| ||G_p||) (valid correlation, no padding); the best position and scale give the frame's
 box (the crop box scaled by the template's actual resampling factor, centred on the window) and score =
 clip((cos - floor) / (1 - floor), 0, 1) (`template.score_floor`). Features come from the per-clip store,
@@ -50,8 +53,9 @@ class FeatureTemplateLocalizer:
         self.clip_features = ClipFeatures(backbone, cfg.schedule.batch_frames, mb * 2**20)
 
     @torch.no_grad()
-    def templates(self, query: QueryInput) -> tuple[torch.Tensor, list[tuple[torch.Tensor, float]]]:
-        """(mu (C,), [(template (C, h, w), its resampling factor relative to the crop box)])."""
+    def templates(self, query: QueryInput) -> tuple[torch.Tensor, float, list[tuple[torch.Tensor, float]]]:
+        """(mu (C,), the feature resampling factor r, [(template (C, h, w) on the resampled grid, its
+        resampling factor relative to the crop box)])."""
         st = self.backbone.stride
         f0 = self.backbone(frames_to_tensor(query.crop_frame[None])).float().cpu()[0]
         lb = query.frames.letterbox
@@ -63,6 +67,15 @@ class FeatureTemplateLocalizer:
         c0, r0 = int(np.clip(np.floor(x1), 0, grid - 1)), int(np.clip(np.floor(y1), 0, grid - 1))
         c1, r1 = int(np.clip(np.ceil(x2), c0 + 1, grid)), int(np.clip(np.ceil(y2), r0 + 1, grid))
         base = (f0 - mu[:, None, None])[:, r0:r1, c0:c1]
+        r = min(1.0, self.cfg.template.feature_cells / max(base.shape[1:]))
+        if r < 1.0:
+            h0, w0 = base.shape[1:]
+            base = F.interpolate(base[None], size=(max(1, round(h0 * r)), max(1, round(w0 * r))),
+                                 mode="bilinear", align_corners=False, antialias=True)[0]
+            r_y, r_x = base.shape[1] / h0, base.shape[2] / w0
+        else:
+            r_y = r_x = 1.0
+        grid = max(1, round(grid * r))
         out = []
         for sc in self.cfg.template.scales:
             h = int(np.clip(round(base.shape[1] * sc), 1, grid))
@@ -71,12 +84,11 @@ class FeatureTemplateLocalizer:
                 base[None], size=(h, w), mode="bilinear", align_corners=False
             )[0]
             out.append((t, 0.5 * (h / base.shape[1] + w / base.shape[2])))
-        return mu, out
+        return mu, 0.5 * (r_y + r_x), out
 
     def localize(self, query: QueryInput, progress: ProgressFn | None = None) -> LocalizationResult:
         t0 = time.process_time()
-        mu, temps = self.templates(query)
-        st = self.backbone.stride
+        mu, r, temps = self.templates(query)
         bw = float(query.crop_box[2] - query.crop_box[0])
         bh = float(query.crop_box[3] - query.crop_box[1])
         n = max(0, min(int(query.query_frame), int(query.frames.num_frames)))
@@ -86,6 +98,11 @@ class FeatureTemplateLocalizer:
         for idx in aligned_batches(list(range(n)), self.clip_features.block):
             t1 = time.process_time()
             feats = self.clip_features.get(query.frames, idx) - mu[None, :, None, None]
+            native = feats.shape[3]
+            if r < 1.0:
+                size = (max(1, round(feats.shape[2] * r)), max(1, round(native * r)))
+                feats = F.interpolate(feats, size=size, mode="bilinear", align_corners=False, antialias=True)
+            st = self.backbone.stride * native / feats.shape[3]  # pixels per cell of the resampled grid
             timings["backbone"] += time.process_time() - t1
             t1 = time.process_time()
             for k, i in enumerate(idx):

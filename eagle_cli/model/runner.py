@@ -447,6 +447,10 @@ def predict_vq2d(
         + inputs.check_output("--out", out, "file")
     )
     refuse_overwrite(out, overwrite)
+    if cfg.method == "eagle" or cfg.template.features == "backbone":
+        from eagle_cli.model.backbones import check_backbone_files
+
+        check_backbone_files(cfg.backbone)
     annotations = read_json(ann_path)
     data_schemas.check(annotations, "vq2d_annotations", str(ann_path))
     specs = list(iter_query_specs(annotations))

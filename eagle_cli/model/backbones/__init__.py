@@ -10,7 +10,28 @@ from eagle_cli.errors import DependencyError, InputError
 from eagle_cli.model.api import Backbone
 from eagle_cli.model.features import frames_to_tensor
 
-__all__ = ["build_backbone", "frames_to_tensor"]
+__all__ = ["build_backbone", "check_backbone_files", "frames_to_tensor"]
+
+
+def check_backbone_files(cfg: BackboneConfig) -> None:
+    """DependencyError, before any work, when the weight file `cfg` needs is not there (no model built)."""
+    from pathlib import Path
+
+    if cfg.name == "fhog":
+        return
+    if cfg.name == "mobilenetv2":
+        from eagle_cli.model.backbones.mobilenetv2 import wheel_weights_path
+
+        path = Path(cfg.weights) if cfg.weights else wheel_weights_path()
+    elif cfg.weights is None:
+        raise DependencyError(
+            f"backbone {cfg.name} needs its weights: pass --weights PATH to a local checkpoint (see the "
+            "README's model weights section); or use --backbone mobilenetv2, which is installed"
+        )
+    else:
+        path = Path(cfg.weights)
+    if not path.is_file():
+        raise DependencyError(f"--weights {path}: file not found (weights of backbone {cfg.name})")
 
 
 def build_backbone(cfg: BackboneConfig) -> Backbone:
