@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryInput
 from eagle_cli.model.features import ClipFeatures, aligned_batches, frames_to_tensor
-from eagle_cli.model.template import ncc_to_score
+from eagle_cli.model.template import box_only_result, ncc_to_score
 
 
 def cosine_map(feat: torch.Tensor, template: torch.Tensor) -> torch.Tensor:
@@ -122,14 +122,4 @@ class FeatureTemplateLocalizer:
             timings["match"] += time.process_time() - t1
             if progress is not None:
                 progress(len(idx))
-        centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2], axis=1)
-        return LocalizationResult(
-            frames=np.arange(n, dtype=np.int64),
-            scores=scores,
-            boxes=boxes,
-            centers=centres.reshape(n, 2),
-            p_av=scores.copy(),
-            p_lambda=scores.copy(),
-            p_max=scores.copy(),
-            timings=timings,
-        )
+        return box_only_result(scores, boxes, timings)

@@ -106,14 +106,21 @@ class TemplateLocalizer:
             timings["match"] += time.process_time() - t1
             if progress is not None:
                 progress(len(idx))
-        centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2], axis=1)
-        return LocalizationResult(
-            frames=np.arange(n, dtype=np.int64),
-            scores=scores,
-            boxes=boxes,
-            centers=centres.reshape(n, 2),
-            p_av=scores.copy(),
-            p_lambda=scores.copy(),
-            p_max=scores.copy(),
-            timings=timings,
-        )
+        return box_only_result(scores, boxes, timings)
+
+
+def box_only_result(scores: np.ndarray, boxes: np.ndarray, timings: dict[str, float]) -> LocalizationResult:
+    """A maskless localizer's result for frames 0..n-1: scores (n,), boxes (n, 4) xyxy letterboxed; the
+    mask statistics (p_av, p_lambda, p_max) equal the score and the centre is the box centre."""
+    n = len(scores)
+    centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2], axis=1)
+    return LocalizationResult(
+        frames=np.arange(n, dtype=np.int64),
+        scores=scores,
+        boxes=boxes,
+        centers=centres.reshape(n, 2),
+        p_av=scores.copy(),
+        p_lambda=scores.copy(),
+        p_max=scores.copy(),
+        timings=timings,
+    )

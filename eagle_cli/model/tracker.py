@@ -5,7 +5,8 @@
    frame and its augmented copies (flip, translate, blur), AMM bank + sigma (N_init iterations),
    GLM static snapshots + DCF c (N_init iterations), calibration levels.
 2. track: the search window [0, query_frame) in `cfg.schedule.scan` order (backward default);
-   each frame: features (whole letterboxed frame, no motion prior) -> A_sigma(F) and the GLM
+   each frame: features (whole letterboxed frame, no motion prior; computed once per clip frame and
+   shared by the clip's queries, `model/features.py`) -> A_sigma(F) and the GLM
    score map (scale pyramid) -> fusion -> candidate masks (one per strong local maximum of p,
    `fusion.candidates`) -> box, s_conf, P statistics, and the ranking score the post-processing
    uses (`cfg.fusion.score`: s_conf, the verification v of `verify.py`, or sqrt(s_conf x v), the
@@ -165,7 +166,6 @@ class EagleLocalizer:
         return normalise_features(self.backbone(frames_to_tensor(frames)).float().cpu(), scale, mean, std)
 
     # -- initialize --------------------------------------------------------------------------
-
     @torch.no_grad()
     def initialize(self, query: QueryInput) -> TrackerState:
         cfg = self.cfg

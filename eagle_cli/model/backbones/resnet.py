@@ -22,7 +22,7 @@ from torch import nn
 from eagle_cli.config import BackboneConfig
 from eagle_cli.errors import DependencyError, InputError
 from eagle_cli.model.backbones.mobilenetv2 import concat_on_first_grid, fold_batchnorm
-from eagle_cli.model.backbones.weights import IMAGENET_MEAN, IMAGENET_STD, check_state_dict, read_state_dict
+from eagle_cli.model.backbones.weights import check_state_dict, imagenet_normalise, read_state_dict
 
 LAYERS = {"resnet18": ("basic", (2, 2, 2, 2)), "resnet50": ("bottleneck", (3, 4, 6, 3))}
 TAP_LAYER = {"s8": 2, "s16": 3}  # tap -> index of the residual stage (layer2, layer3)
@@ -133,16 +133,10 @@ class ResNetBackbone:
             p.requires_grad_(False)
         self.stride = 8 if "s8" in self.taps else 16
         self.channels = sum(net.channels[TAP_LAYER[t]] for t in self.taps)
-        self.mean = torch.tensor(IMAGENET_MEAN, device=self.device).view(1, 3, 1, 1)
-        self.std = torch.tensor(IMAGENET_STD, device=self.device).view(1, 3, 1, 1)
 
     @torch.no_grad()
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
-        if images.ndim != 4 or images.shape[1] != 3:
-            raise ValueError(f"expected (B, 3, S, S) images, got {tuple(images.shape)}")
-        if images.shape[-1] % 16 or images.shape[-2] % 16:
-            raise ValueError(f"image side {tuple(images.shape[-2:])} is not a multiple of 16")
-        x = self.net.stem((images.to(self.device, torch.float32) - self.mean) / self.std)
+        x = self.net.stem(imagenet_normalise(images, self.device, 16))
         outs = {}
         for i in range(1, self.depth + 1):
             x = getattr(self.net, f"layer{i}")(x)

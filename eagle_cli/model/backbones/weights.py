@@ -13,6 +13,18 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
+def imagenet_normalise(images: torch.Tensor, device: torch.device, multiple: int) -> torch.Tensor:
+    """(B, 3, S, S) RGB in [0, 1] -> ImageNet-normalised float32 on `device`; ValueError unless 4-D RGB with
+    sides that are multiples of `multiple` (the network's total stride)."""
+    if images.ndim != 4 or images.shape[1] != 3:
+        raise ValueError(f"expected (B, 3, S, S) images, got {tuple(images.shape)}")
+    if images.shape[-1] % multiple or images.shape[-2] % multiple:
+        raise ValueError(f"image side {tuple(images.shape[-2:])} is not a multiple of {multiple}")
+    mean = torch.tensor(IMAGENET_MEAN, device=device).view(1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD, device=device).view(1, 3, 1, 1)
+    return (images.to(device, torch.float32) - mean) / std
+
+
 def unwrap_state_dict(obj: object) -> dict[str, torch.Tensor] | None:
     """A bare state dict of tensors, or one wrapped as {'model' | 'state_dict' | 'teacher': sd}."""
     if isinstance(obj, dict) and obj and all(isinstance(v, torch.Tensor) for v in obj.values()):
