@@ -121,15 +121,14 @@ def box_iou_xyxy(a: list[float], b: list[float]) -> float:
     return iw * ih / union if union > 0 else 0.0
 
 
-def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
-    """Fraction of ground-truth response-track frames (pooled over queries) whose per-frame box in
-    the records of `out` has IoU >= threshold with the GT box: how well the model localises the object
-    in the frames that show it, before the temporal post-processing picks a window."""
+def query_frame_hits(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, tuple[int, int]]:
+    """Per query (QuerySpec.key): (GT response-track frames in its search window whose per-frame box in
+    the records of `out` has IoU >= threshold with the GT box, GT frames in its search window)."""
     from eagle_cli.model.runner import iter_query_specs, record_path
 
     annotations = json.loads(ann.read_text())
-    hits = total = 0
     paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
+    counts: dict[str, tuple[int, int]] = {}
     for video in annotations["videos"]:
         for clip in video["clips"]:
             for ai, a in enumerate(clip["annotations"]):
@@ -139,6 +138,7 @@ def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
                         continue
                     rec = json.loads(paths[key].read_text())
                     boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
+                    hits = total = 0
                     for r in qs["response_track"]:
                         if r["frame_number"] not in boxes:
                             continue  # at or after the query frame: never searched
@@ -146,36 +146,23 @@ def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
                         box = boxes[r["frame_number"]]
                         gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
                         hits += box is not None and box_iou_xyxy(box, gt) >= threshold
+                    counts[key] = (hits, total)
+    return counts
+
+
+def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
+    """Fraction of ground-truth response-track frames (pooled over queries) whose per-frame box in
+    the records of `out` has IoU >= threshold with the GT box: how well the model localises the object
+    in the frames that show it, before the temporal post-processing picks a window."""
+    counts = query_frame_hits(ann, out, threshold).values()
+    hits, total = sum(h for h, _ in counts), sum(t for _, t in counts)
     return hits / total if total else float("nan")
 
 
 def query_hit_rates(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, float]:
-    """Per query (QuerySpec.key) with GT frames in its search window: the fraction of those frames whose
-    box has IoU >= threshold (the per-query form of `frame_hit_rate`, for paired tests)."""
-    from eagle_cli.model.runner import iter_query_specs, record_path
-
-    annotations = json.loads(ann.read_text())
-    specs = {s.key: s for s in iter_query_specs(annotations)}
-    rates = {}
-    for video in annotations["videos"]:
-        for clip in video["clips"]:
-            for ai, a in enumerate(clip["annotations"]):
-                for qid, qs in a["query_sets"].items():
-                    key = f"{clip['clip_uid']}/{ai}_{qid}"
-                    if key not in specs:
-                        continue
-                    rec = json.loads(record_path(out, specs[key]).read_text())
-                    boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
-                    hits = []
-                    for r in qs["response_track"]:
-                        if r["frame_number"] not in boxes:
-                            continue
-                        b = boxes[r["frame_number"]]
-                        gt_box = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
-                        hits.append(b is not None and box_iou_xyxy(b, gt_box) >= threshold)
-                    if hits:
-                        rates[key] = sum(hits) / len(hits)
-    return rates
+    """Per query with GT frames in its search window: its share of hit frames (the per-query form of
+    `frame_hit_rate`, for paired tests)."""
+    return {k: h / t for k, (h, t) in query_frame_hits(ann, out, threshold).items() if t}
 
 
 def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = "eagle") -> list[dict]:
