@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from eval import constants
 from eval.pairwise_sum import mean_of_four, pairwise_sum
 
-AP_THRESHOLDS = np.array([0.25, 0.5, 0.75, 0.95])
+AP_THRESHOLDS = np.array(constants.AP_THRESHOLDS)
 
 
 def interpolated_prec_rec(prec: np.ndarray, rec: np.ndarray, summer=pairwise_sum) -> float:

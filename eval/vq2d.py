@@ -16,15 +16,12 @@ import numpy as np
 
 from eagle_cli.errors import InputError, Problem
 from eval.ap import AP_THRESHOLDS, ap_summary, average_precision
+from eval.constants import AREA_RANGE_ALL, RECOVERY_THRESHOLD, SUCCESS_THRESHOLD
+from eval.constants import METRIC_KEYS as METRIC_KEYS  # re-exported: callers import it from here
 from eval.iou import TrackIoU, track_ious
 from eval.legacy_sort import descending_order
 from eval.tracks import Tracks, tracks_from_rows
 from eval.vq2d_match import Query, match_predictions
-
-SUCCESS_THRESHOLD = 0.05  # only the 0.05 success threshold is reported
-RECOVERY_THRESHOLD = 0.5  # only the 0.5 recovery threshold is reported
-AREA_RANGE_ALL = (0.0, 1e10)  # stratum "all": lo <= area < hi for visual crop and response track
-METRIC_KEYS = ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries")
 
 
 @dataclass

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from eagle_cli.errors import InputError, Problem
+from eval.constants import CHALLENGE
 
-CHALLENGE = "ego4d_vq2d_challenge"
 EMPTY_PREDICTION: dict[str, Any] = {"bboxes": [], "score": 0.0}  # what the official writer fills in
 
 

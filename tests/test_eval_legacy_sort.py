@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from eval.introsort import legacy_ascending
 from eval.legacy_sort import descending_order, legacy_argsort, legacy_heapsort
 from eval.pairwise_sum import mean_of_four, pairwise_sum
 
@@ -28,6 +29,14 @@ def test_argsort_matches_numpy_1_23_5(case):
     v = _values(case)
     assert legacy_argsort(v).tolist() == case["argsort"]
     assert legacy_heapsort(v).tolist() == case["heapsort"]
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if None not in c["values"]],
+                         ids=[c["name"] for c in CASES if None not in c["values"]])
+def test_numpy_free_order_matches_numpy_1_23_5(case):
+    # the numpy-free scorer's entry point, on Python ints / floats as the typed decoder gives them
+    values = [int(v) for v in case["values"]] if case["dtype"].startswith("int") else case["values"]
+    assert legacy_ascending(values) == case["argsort"]
 
 
 def test_fixture_covers_heapsort_fallback_and_differs_from_modern_numpy():
@@ -81,6 +90,13 @@ def test_pairwise_sum_equals_np_sum(vals):
 def test_pairwise_sum_block_boundaries(n):
     a = np.random.default_rng(n).random(n) * 10.0 ** np.random.default_rng(n + 1).integers(-8, 8, n)
     assert pairwise_sum(a) == np.sum(a)
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 16, 127, 128, 129, 257, 1000, 4674])
+def test_pairwise_sum_of_a_list_equals_np_sum(n):
+    # the numpy-free scorer passes Python lists of floats
+    a = np.random.default_rng(n).random(n) * 10.0 ** np.random.default_rng(n + 1).integers(-8, 8, n)
+    assert pairwise_sum(a.tolist()).hex() == float(np.sum(a)).hex()
 
 
 def test_pairwise_differs_from_sequential_sum():
