@@ -1,5 +1,8 @@
 """Fast path of VQ2D scoring for well-formed files: a typed msgspec decode of only the fields the scorer
-reads, every track gathered in one pass into flat columns, then the vectorised scoring of eval.vq2d.
+reads (eval.vq2d_decode), every track gathered in one pass into flat columns, then the vectorised scoring
+of eval.vq2d. It gives the full report (per-query arrays for --per-query, --bootstrap, `eagle compare`);
+the CLI's metrics-only run first tries eval.vq2d_pure, which needs no numpy, and comes here when that
+path does not take the files.
 
 The path covers the common case only: position matching (the official one), a prediction for every
 valid GT query set, nothing the reference path (eval.vq2d.evaluate_vq2d) would warn or fail about, and
@@ -12,112 +15,22 @@ prediction dicts (gt=None, pred=None): the report builder, which reads them, use
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from itertools import chain
 from operator import attrgetter
 from typing import Any
 
-import msgspec
 import numpy as np
 
 from eval.tracks import tracks_from_rows
 from eval.vq2d import AREA_RANGE_ALL, VQ2DPerQuery, VQ2DReport, score_tracks
-from eval.vq2d_match import CHALLENGE, Query, qset_path
+from eval.vq2d_decode import GT, Pred, decode, pair
+from eval.vq2d_match import Query, qset_path
 
-Number = int | float  # JSON number (msgspec keeps the int / float distinction, refuses bools)
+__all__ = ["LazyQueries", "decode", "score_files"]  # decode: re-exported for callers of this module
 
-
-class _GBox(msgspec.Struct, gc=False):
-    frame_number: int
-    x: Number
-    y: Number
-    width: Number
-    height: Number
-
-
-class _GQuerySet(msgspec.Struct, gc=False):
-    is_valid: bool
-    query_frame: int | None = None
-    visual_crop: _GBox | None = None
-    response_track: list[_GBox] | None = None
-
-
-class _GAnnotation(msgspec.Struct, gc=False):
-    query_sets: dict[str, _GQuerySet]
-    annotation_uid: str | None = None
-
-
-class _GClip(msgspec.Struct, gc=False):
-    annotations: list[_GAnnotation]
-    clip_uid: str | None = None
-
-
-class _GVideo(msgspec.Struct, gc=False):
-    video_uid: str
-    clips: list[_GClip]
-
-
-class _GT(msgspec.Struct, gc=False):
-    version: str
-    videos: list[_GVideo]
-
-
-class _PBox(msgspec.Struct, gc=False):
-    fno: int
-    x1: Number
-    y1: Number
-    x2: Number
-    y2: Number
-
-
-class _PQuerySet(msgspec.Struct, gc=False):
-    bboxes: list[_PBox]
-    score: Number
-
-
-class _PAnnotation(msgspec.Struct, gc=False):
-    query_sets: dict[str, _PQuerySet]
-    annotation_uid: str | None = None
-
-
-class _PClip(msgspec.Struct, gc=False):
-    predictions: list[_PAnnotation]
-    clip_uid: str | None = None
-
-
-class _PVideo(msgspec.Struct, gc=False):
-    video_uid: str
-    clips: list[_PClip]
-
-
-class _PResults(msgspec.Struct, gc=False):
-    videos: list[_PVideo]
-
-
-class _Pred(msgspec.Struct, gc=False):
-    version: str
-    challenge: str
-    results: _PResults
-
-
-_GT_DECODER = msgspec.json.Decoder(_GT)
-_PRED_DECODER = msgspec.json.Decoder(_Pred)
 _GT_BOX = attrgetter("frame_number", "x", "y", "width", "height")
 _PRED_BOX = attrgetter("fno", "x1", "y1", "x2", "y2")
-
-
-def decode(gt_path: str | os.PathLike[str], pred_path: str | os.PathLike[str]) -> tuple[_GT, _Pred] | None:
-    """Both files decoded into the typed structs, or None (unreadable, not JSON, NaN literals, another
-    type than the fast path takes): the caller then reads them with the reference reader."""
-    try:
-        with open(gt_path, "rb") as fh:
-            gt = _GT_DECODER.decode(fh.read())
-        with open(pred_path, "rb") as fh:
-            pred = _PRED_DECODER.decode(fh.read())
-    except (OSError, msgspec.DecodeError):  # ValidationError is a DecodeError
-        return None
-    return gt, pred
 
 
 def _columns(boxes: list, counts: list[int], getter: Any) -> tuple[np.ndarray, np.ndarray] | None:
@@ -158,45 +71,10 @@ class LazyQueries(Sequence):
         return q
 
 
-def _pair(gt: _GT, pred: _Pred) -> tuple[list[tuple], list[_GQuerySet], list[_PQuerySet]] | None:
-    """Position matching of eval.vq2d_match when it finds no problem and no missing prediction; else None.
-    -> (query keys for LazyQueries, GT query sets, predicted query sets), in GT order."""
-    if pred.challenge != CHALLENGE or pred.version != gt.version:
-        return None
-    gv, pv = gt.videos, pred.results.videos
-    if len(gv) != len(pv):
-        return None
-    keys: list[tuple] = []
-    gqs: list[_GQuerySet] = []
-    pqs: list[_PQuerySet] = []
-    for v, (gvid, pvid) in enumerate(zip(gv, pv, strict=True)):
-        vuid = gvid.video_uid
-        if vuid != pvid.video_uid or len(gvid.clips) != len(pvid.clips):
-            return None
-        for c, (gclip, pclip) in enumerate(zip(gvid.clips, pvid.clips, strict=True)):
-            cuid = gclip.clip_uid
-            if cuid != pclip.clip_uid or len(gclip.annotations) != len(pclip.predictions):
-                return None
-            for a, (gann, pann) in enumerate(zip(gclip.annotations, pclip.predictions, strict=True)):
-                gq, pq = gann.query_sets, pann.query_sets
-                if not pq.keys() <= gq.keys():
-                    return None
-                auid = gann.annotation_uid
-                for q, qs in gq.items():
-                    if qs.is_valid:
-                        p = pq.get(q)
-                        if p is None:
-                            return None
-                        keys.append((v, c, vuid, cuid, a, auid, q))
-                        gqs.append(qs)
-                        pqs.append(p)
-    return keys, gqs, pqs
-
-
-def score_files(gt: _GT, pred: _Pred, ties: str) -> VQ2DReport | None:
+def score_files(gt: GT, pred: Pred, ties: str) -> VQ2DReport | None:
     """-> VQ2DReport exactly as eval.vq2d.evaluate_vq2d gives it (position matching), or None when the
     input needs the reference path (a problem to report, a warning, a value type it does not take)."""
-    paired = _pair(gt, pred)
+    paired = pair(gt, pred)
     if paired is None or not paired[0]:
         return None
     keys, gqs, pqs = paired
@@ -218,7 +96,10 @@ def score_files(gt: _GT, pred: _Pred, ties: str) -> VQ2DReport | None:
     if scores.dtype.kind not in "if" or not np.isfinite(scores).all():
         return None
     # visual crop corners with Python arithmetic, as the reference computes them
-    vc = np.array([(b.x, b.y, b.x + b.width, b.y + b.height) for b in crops], dtype=np.float64)
+    try:
+        vc = np.array([(b.x, b.y, b.x + b.width, b.y + b.height) for b in crops], dtype=np.float64)
+    except OverflowError:  # an int corner beyond a double's range
+        return None
     vc_area = np.abs(vc[:, 2] - vc[:, 0]) * np.abs(vc[:, 3] - vc[:, 1])
     gv, gq = g
     g_rows = np.stack([gq, gv[:, 0], gv[:, 1], gv[:, 2], gv[:, 1] + gv[:, 3], gv[:, 2] + gv[:, 4]], axis=1)
