@@ -9,7 +9,6 @@ import sys
 from typing import Any
 
 from eagle_cli.errors import EagleError
-from eagle_cli.utils.quiet import set_verbose
 
 _APP: Any = None
 
@@ -31,6 +30,7 @@ def _build_app() -> Any:
         train,
     )
     from eagle_cli.cli import synth as synth_cmd
+    from eagle_cli.utils.quiet import set_verbose
 
     app = typer.Typer(
         name="eagle",
@@ -104,10 +104,14 @@ def run_cli(argv: list[str] | None = None) -> int:
     verbose = "--verbose" in args
     if verbose and args and args[0] != "--verbose":  # `eagle CMD ... --verbose`: one flag for every command
         args = ["--verbose", *[a for a in args if a != "--verbose"]]
-    set_verbose(verbose)
     try:
+        # `evaluate vq2d` loads no library that logs (and never takes --verbose): it skips set_verbose and
+        # the logging module that it imports (a few ms of the scorer's start-up)
         if try_run(args):
             return 0
+        from eagle_cli.utils.quiet import set_verbose
+
+        set_verbose(verbose)
         return _run_typer(args)
     except EagleError as exc:
         from eagle_cli.inputs import Interrupted  # imported already when raised; kept off the fast path

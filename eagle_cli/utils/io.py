@@ -13,11 +13,12 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from eagle_cli.errors import InputError, Problem
+
+if TYPE_CHECKING:  # numpy only for the .npz writer: `eagle evaluate --json` writes through here without it
+    import numpy as np
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -57,6 +58,8 @@ def atomic_write_json(target: str | os.PathLike[str], obj: Any, indent: int | No
 
 
 def atomic_save_npz(target: str | os.PathLike[str], compressed: bool = True, **arrays: np.ndarray) -> None:
+    import numpy as np
+
     with atomic_path(target, suffix=".npz") as tmp, open(tmp, "wb") as fh:
         (np.savez_compressed if compressed else np.savez)(fh, **arrays)
 
