@@ -37,26 +37,37 @@ def evaluate_vq2d_files(
     seed: int = 0,
     show: bool = True,
     light: bool = False,
+    metrics_only: bool = False,
     keep: list[Any] | None = None,
 ) -> Any:
     """Score the files (eval.vq2d.evaluate_vq2d). light: the report's Query records may come without their
     GT / prediction dicts (qr.gt and qr.pred None), which lets well-formed files take the fast path
-    (eval.vq2d_fast: same report, bit for bit); anything else takes the reference path. keep: a list that
-    receives the parsed files instead of freeing them here (for a process about to end anyway)."""
+    (eval.vq2d_fast: same report, bit for bit); anything else takes the reference path. metrics_only (with
+    light, no bootstrap, no per_query): the caller reads only the report's metrics and warnings, which lets
+    well-formed files take the numpy-free path (eval.vq2d_pure: same metrics, bit for bit; per_query None).
+    keep: a list that receives the parsed files instead of freeing them here (for a process about to end
+    anyway)."""
     report = None
     if light and match == "position" and ties in ("legacy", "stable"):
-        from eval import vq2d_fast
+        from eval import vq2d_decode
 
         with no_gc():
-            decoded = vq2d_fast.decode(gt, pred)
+            decoded = vq2d_decode.decode(gt, pred)
             if decoded is not None:
-                report = vq2d_fast.score_files(*decoded, ties)
+                if metrics_only and bootstrap == 0 and per_query is None:
+                    from eval import vq2d_pure
+
+                    report = vq2d_pure.score_metrics(*decoded, ties)
+                if report is None:
+                    from eval import vq2d_fast
+
+                    report = vq2d_fast.score_files(*decoded, ties)
                 if keep is not None:
                     keep.append(decoded)
             del decoded
     if report is None:
         report = _evaluate_vq2d_reference(gt, pred, match, allow_missing, ties)
-    from eval.vq2d import METRIC_KEYS
+    from eval.constants import METRIC_KEYS
     if bootstrap > 0:
         from eval.bootstrap import bootstrap_vq2d
 

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from eagle_cli.errors import InputError
-from eval import vq2d_fast
+from eval import vq2d_fast, vq2d_pure
 from eval.run import evaluate_vq2d_files
 from eval.vq2d import evaluate_vq2d
 from tests.test_eval_vq2d_reference import ORACLE, files_from_case, vq2d_case
@@ -192,7 +192,8 @@ LEAVES = {
 
 @pytest.mark.parametrize("name", list(LEAVES))
 @pytest.mark.parametrize("allow_missing", [False, True])
-def test_inputs_the_fast_path_leaves_get_the_reference_answer(tmp_path, name, allow_missing):
+@pytest.mark.parametrize("metrics_only", [False, True])  # True: the numpy-free path (eval.vq2d_pure) first
+def test_inputs_the_fast_path_leaves_get_the_reference_answer(tmp_path, name, allow_missing, metrics_only):
     gt, pred = _large_case(40, seed=1)
     g0, p0 = _first(gt, pred)  # three predicted boxes from the first GT frame, for the edits to reach
     f0 = g0["response_track"][0]["frame_number"]
@@ -200,15 +201,17 @@ def test_inputs_the_fast_path_leaves_get_the_reference_answer(tmp_path, name, al
     LEAVES[name](gt, pred)
     g, p = _write(tmp_path, gt, pred)
     assert _fast(g, p) is None
+    decoded = vq2d_fast.decode(g, p)
+    assert decoded is None or vq2d_pure.score_metrics(*decoded, "legacy") is None
     kw = {"allow_missing": allow_missing, "show": False}
     try:
         ref = evaluate_vq2d_files(g, p, **kw)
     except InputError as exc:
         with pytest.raises(InputError) as got:
-            evaluate_vq2d_files(g, p, light=True, **kw)
+            evaluate_vq2d_files(g, p, light=True, metrics_only=metrics_only, **kw)
         assert got.value.render() == exc.render()
         return
-    light = evaluate_vq2d_files(g, p, light=True, **kw)
+    light = evaluate_vq2d_files(g, p, light=True, metrics_only=metrics_only, **kw)
     assert light.metrics == ref.metrics and light.warnings == ref.warnings
     assert light.per_query_rows() == ref.per_query_rows()
 

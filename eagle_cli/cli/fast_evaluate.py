@@ -76,6 +76,6 @@ def try_run(argv: list[str]) -> bool:
 
     gt, pred = kw.pop("gt"), kw.pop("pred")
     _KEPT.clear()
-    evaluate_vq2d_files(gt, pred, light=True, keep=_KEPT, **kw)
+    evaluate_vq2d_files(gt, pred, light=True, metrics_only=True, keep=_KEPT, **kw)
     RAN = True
     return True
