@@ -21,7 +21,6 @@ so the per-frame IoU of the recovery and the intersections of the stIoU come fro
 
 from __future__ import annotations
 
-from operator import attrgetter
 from typing import Any
 
 from eval.constants import AP_THRESHOLDS, AREA_RANGE_ALL, RECOVERY_THRESHOLD, SUCCESS_THRESHOLD
@@ -30,8 +29,6 @@ from eval.pairwise_sum import mean_of_four, pairwise_sum
 from eval.vq2d_decode import GT, Pred, pair
 
 EXACT = 2**53  # integers of smaller magnitude are exact doubles, as numpy's float64 columns hold them
-_FRAME = attrgetter("frame_number")
-_FNO = attrgetter("fno")
 
 
 class MetricsReport:
@@ -53,7 +50,8 @@ def track_ious(gt_boxes: list, pred_boxes: list) -> tuple[float, float, int] | N
     """One GT track (non-empty) and one predicted track -> (tIoU, stIoU, recovered GT frames), or None.
 
     Follows eval.iou.track_ious step by step: volumes as sequential sums of signed areas from 0.0,
-    union = (pvol + gvol) - inter, clipped box intersections, per-frame union (ga + pa) - inter."""
+    union = (pvol + gvol) - inter, clipped box intersections, per-frame union (ga + pa) - inter. Every
+    loop also checks that its boxes are on the frames it expects (one pass over the boxes)."""
     lg, lp = len(gt_boxes), len(pred_boxes)
     gs = gt_boxes[0].frame_number
     ge = gs + lg - 1
@@ -64,10 +62,6 @@ def track_ious(gt_boxes: list, pred_boxes: list) -> tuple[float, float, int] | N
         ps, pe = 0, -1  # the official extent of an empty track
     if not (-EXACT < gs <= ge < EXACT and ps > -EXACT and pe < EXACT):
         return None
-    if list(map(_FRAME, gt_boxes)) != list(range(gs, ge + 1)):
-        return None
-    if lp and list(map(_FNO, pred_boxes)) != list(range(ps, pe + 1)):
-        return None
     # temporal IoU on inclusive frame ranges; integer arithmetic, as numpy's int64 (values < 2**53)
     t_inter = (pe if pe < ge else ge) - (ps if ps > gs else gs) + 1
     if t_inter < 0:
@@ -75,23 +69,33 @@ def track_ious(gt_boxes: list, pred_boxes: list) -> tuple[float, float, int] | N
     tiou = t_inter / ((ge - gs + 1) + (pe - ps + 1) - t_inter)
 
     a = ps if ps > gs else gs  # the common frames a..a + t_inter - 1
-    g0, p0 = a - gs, a - ps
-    if t_inter == 0:
-        g0 = p0 = 0
+    g0, p0 = (a - gs, a - ps) if t_inter else (0, 0)
     g1, p1 = g0 + t_inter, p0 + t_inter
     gvol = pvol = inter = 0.0
     recovered = 0
     hi = AREA_RANGE_ALL[1]  # |area| >= 0 = AREA_RANGE_ALL[0] always holds
     # each volume adds its boxes in frame order; the three runs (before, common, after) keep that order
+    f = gs
     for g in gt_boxes[:g0]:
+        if g.frame_number != f:
+            return None
+        f += 1
         x1, y1 = g.x, g.y
         ga = ((x1 + g.width) - x1) * ((y1 + g.height) - y1)
         if not abs(ga) < hi:  # response-track area stratification (NaN fails too)
             return None
         gvol += ga
+    f = ps
     for p in pred_boxes[:p0]:
+        if p.fno != f:
+            return None
+        f += 1
         pvol += (p.x2 - p.x1) * (p.y2 - p.y1)
+    f = a
     for g, p in zip(gt_boxes[g0:g1], pred_boxes[p0:p1], strict=True):
+        if g.frame_number != f or p.fno != f:
+            return None
+        f += 1
         gx1, gy1 = g.x, g.y
         gx2, gy2 = gx1 + g.width, gy1 + g.height
         ga = (gx2 - gx1) * (gy2 - gy1)
@@ -103,24 +107,34 @@ def track_ious(gt_boxes: list, pred_boxes: list) -> tuple[float, float, int] | N
         pvol += pa
         # clip(min(x2) - max(x1), 0, inf) * clip(min(y2) - max(y1), 0, inf); a zero adds nothing to inter
         w = (px2 if px2 < gx2 else gx2) - (px1 if px1 > gx1 else gx1)
-        h = (py2 if py2 < gy2 else gy2) - (py1 if py1 > gy1 else gy1)
-        if w > 0.0 and h > 0.0:
-            f_inter = w * h
-            inter += f_inter
-            f_union = (ga + pa) - f_inter
-            if f_union == 0.0:
-                return None  # 0/0: the reference reports it
-            if f_inter / f_union >= RECOVERY_THRESHOLD:
-                recovered += 1
-        elif ga + pa == 0.0:
+        if w > 0.0:
+            h = (py2 if py2 < gy2 else gy2) - (py1 if py1 > gy1 else gy1)
+            if h > 0.0:
+                f_inter = w * h
+                inter += f_inter
+                f_union = (ga + pa) - f_inter
+                if f_union == 0.0:
+                    return None  # 0/0: the reference reports it
+                if f_inter / f_union >= RECOVERY_THRESHOLD:
+                    recovered += 1
+                continue
+        if ga + pa == 0.0:  # no overlap: the union is ga + pa
             return None
+    f = gs + g1
     for g in gt_boxes[g1:]:
+        if g.frame_number != f:
+            return None
+        f += 1
         x1, y1 = g.x, g.y
         ga = ((x1 + g.width) - x1) * ((y1 + g.height) - y1)
         if not abs(ga) < hi:
             return None
         gvol += ga
+    f = ps + p1
     for p in pred_boxes[p1:]:
+        if p.fno != f:
+            return None
+        f += 1
         pvol += (p.x2 - p.x1) * (p.y2 - p.y1)
     if pvol - pvol != 0.0:  # inf or NaN: a predicted area (or their sum) left the finite doubles
         return None
