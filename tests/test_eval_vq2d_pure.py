@@ -337,6 +337,28 @@ def test_inputs_outside_the_case_get_the_reference_answer(tmp_path, name):
     _same_answer(g, p)
 
 
+@pytest.mark.parametrize(("gt_frames", "pred_frames"), [
+    (range(0, 6), range(3, 9)), (range(3, 9), range(0, 5)),  # GT first / prediction first
+    (range(0, 4), range(6, 9)), (range(5, 7), range(0, 9)),  # no common frame / GT inside the prediction
+])
+def test_every_box_out_of_frame_order_is_handed_back(gt_frames, pred_frames):
+    """GT / predicted boxes before, on and after the common frames: a box on another frame than its
+    position says (swapped with its neighbour, or a repeated frame) makes track_ious give None."""
+    def tracks(gf, pf):
+        return ([vq2d_decode.GBox(f, 1.0, 2.0, 10.0, 10.0) for f in gf],
+                [vq2d_decode.PBox(f, 3.0, 2.0, 13.0, 12.0) for f in pf])
+    gt, pred = tracks(gt_frames, pred_frames)
+    assert vq2d_pure.track_ious(gt, pred) is not None
+    for frames, which in ((list(gt_frames), 0), (list(pred_frames), 1)):
+        for k in range(len(frames)):
+            for changed in (frames[:k] + [frames[k] + 1] + frames[k + 1:],  # repeated or skipped frame
+                            frames[:k] + frames[k + 1:k + 2] + [frames[k]] + frames[k + 2:]):  # swapped
+                if changed == frames:
+                    continue
+                g, p = tracks(changed, pred_frames) if which == 0 else tracks(gt_frames, changed)
+                assert vq2d_pure.track_ious(g, p) is None, (which, changed)
+
+
 def test_large_integer_coordinates_convert_as_numpy_converts_them(tmp_path):
     """JSON integers beyond 2**53 (and 2**64) decode to the double numpy makes of the Python int."""
     big = 2**53 + 1  # doubles 2 apart here, 4096 apart at 2**64, 16384 at 1e20
