@@ -12,8 +12,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from eagle_cli.errors import InputError
-
 
 @contextmanager
 def no_gc() -> Iterator[None]:
@@ -68,6 +66,8 @@ def write_per_query_csv(path: str | os.PathLike[str], rows: list[dict[str, Any]]
     from eagle_cli.utils.io import atomic_write_text
 
     if not rows:
+        from eagle_cli.errors import InputError
+
         raise InputError(f"{path}: no per-query rows to write")
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")

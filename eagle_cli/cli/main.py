@@ -8,8 +8,6 @@ import os
 import sys
 from typing import Any
 
-from eagle_cli.errors import EagleError
-
 _APP: Any = None
 
 
@@ -113,7 +111,12 @@ def run_cli(argv: list[str] | None = None) -> int:
 
         set_verbose(verbose)
         return _run_typer(args)
-    except EagleError as exc:
+    except Exception as exc:
+        # eagle_cli.errors (dataclasses) is loaded by whatever raised one; `evaluate vq2d` starts without it
+        from eagle_cli.errors import EagleError
+
+        if not isinstance(exc, EagleError):
+            raise
         from eagle_cli.inputs import Interrupted  # imported already when raised; kept off the fast path
 
         if isinstance(exc, Interrupted):  # not an error of the user's: say what was kept and how to resume
