@@ -3,7 +3,8 @@
 Generates a realistic VQ2D GT / prediction pair (tracks of 1-25 boxes, float GT coordinates, integer
 predicted boxes as the official writer casts them, a share of invalid query sets and tied scores) with
 4,673 queries (the val split's size) and 50,000 queries, then times the `eagle evaluate vq2d` process
-(the venv's `eagle` entry script, this checkout first on PYTHONPATH) and the scoring in-process. The
+(the venv's `eagle` entry script, this checkout first on PYTHONPATH) and the scoring in-process (the
+decode, the numpy-free path the command runs, the numpy fast path behind --per-query / --bootstrap). The
 target for 4.7k queries is 0.3 s wall, 120 MiB peak RSS.
 
 Whole-process numbers: RUNS runs (15 at 4.7k), reported as median and min of wall and of user + sys CPU
@@ -224,7 +225,7 @@ def _rows(tag: str, who: str, st: dict, note: str) -> list[dict]:
 
 
 def run(quick: bool = False) -> list[dict]:
-    from eval import vq2d_fast
+    from eval import vq2d_decode, vq2d_fast, vq2d_pure
     from eval.vq2d import evaluate_vq2d
 
     rows: list[dict] = []
@@ -288,16 +289,22 @@ def run(quick: bool = False) -> list[dict]:
                          "value": time.process_time() - c0, "unit": "s", "note": "reference path, no checks"})
             del gt, pred
             c0 = time.process_time()
-            decoded = vq2d_fast.decode(gp, pp)
+            decoded = vq2d_decode.decode(gp, pp)
             c1 = time.process_time()
-            assert decoded is not None and vq2d_fast.score_files(*decoded, "legacy").metrics == expected
+            pure = None if decoded is None else vq2d_pure.score_metrics(*decoded, "legacy")
+            assert pure is not None and pure.metrics == expected
             c2 = time.process_time()
+            assert vq2d_fast.score_files(*decoded, "legacy").metrics == expected
+            c3 = time.process_time()
             del decoded
             rows += [
                 {"bench": "evaluate", "metric": f"{tag}_fast_decode_cpu", "value": c1 - c0, "unit": "s",
-                 "note": "typed msgspec decode of both files (eval/vq2d_fast.py)"},
-                {"bench": "evaluate", "metric": f"{tag}_fast_scoring_cpu", "value": c2 - c1, "unit": "s",
-                 "note": "fast path: pairing, columns, scoring"},
+                 "note": "typed msgspec decode of both files (eval/vq2d_decode.py)"},
+                {"bench": "evaluate", "metric": f"{tag}_pure_scoring_cpu", "value": c2 - c1, "unit": "s",
+                 "note": "numpy-free path (eval/vq2d_pure.py, what the CLI runs): pairing, IoU, rank, AP"},
+                {"bench": "evaluate", "metric": f"{tag}_fast_scoring_cpu", "value": c3 - c2, "unit": "s",
+                 "note": "numpy fast path (eval/vq2d_fast.py: --per-query, --bootstrap, compare): pairing, "
+                         "columns, scoring"},
                 {"bench": "evaluate", "metric": f"{tag}_gt_file_size", "value": gp.stat().st_size / 2**20,
                  "unit": "MiB"},
             ]
