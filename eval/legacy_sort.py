@@ -8,7 +8,8 @@ that order equal scores differently, so the legacy permutation is computed here 
 
 Comparisons only depend on the order of the values, so the values are first replaced by dense integer
 ranks (NaN = one rank above every number, NaNs equal to each other, as numpy's `less` treats them);
-the sort then runs on Python ints, which keeps the pure-Python loop fast.
+the sort then runs on Python ints, which keeps the pure-Python loop fast. The loops live in eval.introsort
+(no numpy), which the numpy-free scorer eval.vq2d_pure calls directly.
 """
 
 from __future__ import annotations
