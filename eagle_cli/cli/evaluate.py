@@ -42,6 +42,7 @@ def evaluate_vq2d_cmd(
         bootstrap=bootstrap,
         seed=seed,
         light=True,
+        metrics_only=True,  # the command prints and writes; it reads nothing else of the report
     )
 
 
