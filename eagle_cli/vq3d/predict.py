@@ -14,8 +14,10 @@ Outputs (all atomic):
 - RESULTS.json.details.json: per query, the per-view lift (pixel, depth, tau, 3D point, weights),
   flags and the clip's alignment report;
 - RESULTS.json.parts/<clip_uid>.json: per-clip results, reused on a rerun with the same settings and the
-  same inputs (resume): the hashes of the four JSON inputs, and of the clip's geometry sidecars, 2D records
-  and frames (`clip_input_hashes`).
+  same inputs for that clip (resume): the clip's query tasks as read from the four JSON inputs (query
+  frames, 2D tracks and records: `task_digest`), and the hashes of its geometry sidecars, 2D records and
+  frames (`clip_input_hashes`). The key holds nothing from other clips or file paths, so the parts
+  saved by `--shard` runs (which may read a shard's 2D part file) serve the run that assembles them.
 """
 
 from __future__ import annotations
@@ -197,7 +199,7 @@ def clip_input_hashes(job: VQ3DJob, clip_uid: str, tasks: list[QueryTask]) -> di
         if d is not None:
             out[name] = _file_digest(sidecar_path(d, clip_uid))
     out["records"] = {
-        f"{t.ai2d}_{t.qset2d}": _file_digest(record_path(job.vq2d_pred, clip_uid, t.ai2d, t.qset2d))
+        f"{t.ai2d}_{t.qset2d}": _file_digest(record_path(job.records_base, clip_uid, t.ai2d, t.qset2d))
         for t in tasks
         if t.source == "record"
     }
@@ -208,6 +210,18 @@ def clip_input_hashes(job: VQ3DJob, clip_uid: str, tasks: list[QueryTask]) -> di
         elif job.clips_dir is not None:
             out["frames"] = _file_digest(Path(job.clips_dir) / f"{clip_uid}.mp4")
     return out
+
+
+def task_digest(t: QueryTask) -> dict[str, Any]:
+    """Everything a clip's lifting reads from one query task (eagle_cli/vq3d/predict.py lift_clip), as
+    plain JSON: part of the clip's part key."""
+    d = asdict(t)
+    d["observations"] = [
+        {**asdict(o), "uv": np.asarray(o.uv, dtype=float).tolist(),
+         "box": None if o.box is None else np.asarray(o.box, dtype=float).tolist()}
+        for o in t.observations
+    ]
+    return d
 
 
 def config_hash(cfg: VQ3DConfig, geometry: str, extra: dict) -> str:
@@ -327,6 +341,13 @@ class VQ3DJob:
     progress: bool = True
     shard: Any = None  # eagle_cli.scale.shard.Shard: only its clips, saved as parts; no RESULTS.json
     executor: Any = None  # eagle_cli.scale.executor.ExecutorOptions (ray: one task per clip)
+    # the PRED2D whose .queries/ folder holds the 2D records, when not vq2d_pred (`predict all --shard`
+    # reads its shard's part file and the records shared by all shards)
+    vq2d_records: Path | None = None
+
+    @property
+    def records_base(self) -> Path:
+        return self.vq2d_records if self.vq2d_records is not None else self.vq2d_pred
 
 
 def _frame_loader(job: VQ3DJob, clip_uid: str):
@@ -419,7 +440,7 @@ def run_vq3d(job: VQ3DJob) -> dict:
         _validate(obj, kind, s)
     cfg = job.cfg.vq3d
     align = resolve_align(cfg, job.geometry)
-    tasks = build_tasks(vq3d, mapping, vq2d, pred2d, job.vq2d_pred, srcs)
+    tasks = build_tasks(vq3d, mapping, vq2d, pred2d, job.records_base, srcs)
     by_clip: dict[str, list[QueryTask]] = {}
     for t in tasks:
         by_clip.setdefault(t.clip_uid, []).append(t)
@@ -429,8 +450,7 @@ def run_vq3d(job: VQ3DJob) -> dict:
         keep = shard_clips(vq2d, job.shard)
         by_clip = {u: ts for u, ts in by_clip.items() if u in keep}
     ref_dir = job.poses_dir or job.geometry_dir
-    # the inputs' contents, not only their paths: a rerun on changed 2D predictions at the same path
-    # must not reuse parts computed from the old ones
+    # the whole run's identity, recorded in details.json (the parts have their own per-clip keys)
     inputs = [[str(Path(p).resolve()), hashlib.sha256(Path(p).read_bytes()).hexdigest()] for p in srcs]
     h = config_hash(cfg, job.geometry, {"align": align, "inputs": inputs})
     parts_dir = Path(str(job.out) + ".parts")
@@ -438,7 +458,7 @@ def run_vq3d(job: VQ3DJob) -> dict:
     clip_info: dict[str, dict] = {}
     t_start = time.perf_counter()
     try:
-        _lift_clips(job, by_clip, vq3d, h, parts_dir, details, clip_info, align, ref_dir)
+        _lift_clips(job, by_clip, vq3d, parts_dir, details, clip_info, align, ref_dir)
     except KeyboardInterrupt:
         raise inputs.Interrupted(
             f"interrupted: {len(clip_info)} of {len(by_clip)} clip(s) are saved under {parts_dir}/ (no "
@@ -486,7 +506,6 @@ def _lift_clips(
     job: VQ3DJob,
     by_clip: dict[str, list[QueryTask]],
     vq3d: dict,
-    h: str,
     parts_dir: Path,
     details: list[dict],
     clip_info: dict[str, dict],
@@ -503,7 +522,10 @@ def _lift_clips(
         todo: list[tuple[str, list[QueryTask], str]] = []
         for clip_uid, ctasks in by_clip.items():
             part = parts_dir / f"{clip_uid}.json"
-            hc = config_hash(cfg, job.geometry, {"run": h, "clip": clip_input_hashes(job, clip_uid, ctasks)})
+            # the clip's own inputs only (module docstring): a shard's part serves the assembling run
+            key = {"align": align, "tasks": [task_digest(t) for t in ctasks],
+                   "clip": clip_input_hashes(job, clip_uid, ctasks)}
+            hc = config_hash(cfg, job.geometry, key)
             saved = _saved_part(part, hc)
             if saved is not None:
                 done[clip_uid] = (saved["queries"], saved["clip"])
@@ -611,7 +633,7 @@ def run_variants(job: VQ3DJob, variants: dict[str, VQ3DConfig]) -> dict[str, dic
     vq2d, pred2d = read_json(job.vq2d_annotations), read_json(job.vq2d_pred)
     cfg = job.cfg.vq3d
     align = resolve_align(cfg, job.geometry)
-    tasks = build_tasks(vq3d, mapping, vq2d, pred2d, job.vq2d_pred, srcs)
+    tasks = build_tasks(vq3d, mapping, vq2d, pred2d, job.records_base, srcs)
     by_clip: dict[str, list[QueryTask]] = {}
     for t in tasks:
         by_clip.setdefault(t.clip_uid, []).append(t)
