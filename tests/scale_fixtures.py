@@ -63,3 +63,13 @@ def predict_vq3d(ds: Path, pred2d: Path, out: Path, *extra: str) -> int:
                     "--vq2d-pred", str(pred2d), "--vq2d-annotations", str(ds / "vq_val.json"),
                     "--geometry", "given", "--geometry-dir", str(ds / "geometry"), "--out", str(out),
                     "--quiet", *extra])
+
+
+def predict_all(ds: Path, pred2d: Path, out: Path, *extra: str) -> int:
+    """`eagle predict all` with the template method (as `predict` above) and the given geometry."""
+    return run_cli(["predict", "all", "--annotations", str(ds / "vq_val.json"),
+                    "--vq3d-annotations", str(ds / "vq3d_val.json"),
+                    "--mapping", str(ds / "mapping_vq2d_to_vq3d_queries_annotations_val.json"),
+                    "--cache", str(ds / "cache"), "--pred2d", str(pred2d), "--out", str(out),
+                    "--geometry", "given", "--geometry-dir", str(ds / "geometry"),
+                    "--set", "method=template", "--quiet", *extra])

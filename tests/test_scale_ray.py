@@ -15,6 +15,7 @@ from eagle_cli.scale.executor import FAULT_ENV
 from tests.scale_fixtures import (
     cache_files,
     predict,
+    predict_all,
     predict_vq3d,
     preprocess,
     scale_set,  # noqa: F401 - the session fixture `ds`
@@ -109,3 +110,18 @@ def test_ray_vq3d_equals_the_local_run(cluster, ds, tmp_path):
         return d
 
     assert details(remote) == details(local)  # same queries in the same order
+
+
+def test_ray_predict_all_equals_the_local_run(cluster, ds, tmp_path):
+    local2d, local3d = tmp_path / "local" / "p.json", tmp_path / "local" / "r.json"
+    ray2d, ray3d = tmp_path / "ray" / "p.json", tmp_path / "ray" / "r.json"
+    assert predict_all(ds, local2d, local3d) == 0
+    assert predict_all(ds, ray2d, ray3d, "--executor", "ray", "--cpus-per-task", "1") == 0
+    assert ray2d.read_bytes() == local2d.read_bytes()
+    assert ray3d.read_bytes() == local3d.read_bytes()
+    # and sharded on Ray, assembled by one more (local) run: the same files again
+    sh2d, sh3d = tmp_path / "shards" / "p.json", tmp_path / "shards" / "r.json"
+    for i in range(2):
+        assert predict_all(ds, sh2d, sh3d, "--executor", "ray", "--shard", f"{i}/2") == 0
+    assert predict_all(ds, sh2d, sh3d) == 0
+    assert sh2d.read_bytes() == local2d.read_bytes() and sh3d.read_bytes() == local3d.read_bytes()

@@ -19,6 +19,7 @@ from eagle_cli.scale.shard import Shard, clip_weights, parse_shard, partition, s
 from tests.scale_fixtures import (
     cache_files,
     predict,
+    predict_all,
     predict_vq3d,
     preprocess,
     scale_set,  # noqa: F401 - the session fixture `ds`
@@ -174,6 +175,71 @@ def test_vq3d_shards_then_one_assembling_run_equal_the_unsharded_run(ds, tmp_pat
     assert predict_vq3d(ds, ds / "full.json", out) == 0
     assert [p.stat().st_mtime_ns for p in parts] == stamps  # assembled from the saved clips
     assert out.read_bytes() == full.read_bytes()
+
+
+def _records(pred2d: Path) -> dict[str, int]:
+    """relative path -> mtime of every 2D record of PRED2D."""
+    root = Path(f"{pred2d}.queries")
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in sorted(root.rglob("*.json"))}
+
+
+def _details(res: Path) -> dict:
+    """RESULTS.details.json's clips and queries without their timings."""
+    d = json.loads(Path(f"{res}.details.json").read_text())
+    for item in [*d["queries"], *d["clips"].values()]:
+        for k in ("seconds", "geometry_seconds"):
+            item.pop(k, None)
+    return {"clips": d["clips"], "queries": d["queries"]}
+
+
+def test_sharded_predict_all_then_one_assembling_run_equal_the_unsharded_run(ds, tmp_path, capsys):
+    full2d, full3d = tmp_path / "full" / "pred2d.json", tmp_path / "full" / "res.json"
+    assert predict_all(ds, full2d, full3d) == 0
+    assert full2d.read_bytes() == (ds / "full.json").read_bytes()  # its 2D step is `predict vq2d`
+    lifted = {q["track_source"] for q in json.loads(Path(f"{full3d}.details.json").read_text())["queries"]}
+    assert lifted == {"record"}  # the 3D step reads the 2D records: where they live matters below
+    d = tmp_path / "sharded"
+    pred2d, out = d / "pred2d.json", d / "res.json"
+    owner = shard_of_clips(json.loads((ds / "vq_val.json").read_text()), 3)
+    for i in range(3):
+        assert predict_all(ds, pred2d, out, "--shard", f"{i}/3") == 0
+        assert not pred2d.exists() and not out.exists()  # a shard writes its parts only
+        part = json.loads((d / f"pred2d.shard-{i}-of-3.json").read_text())
+        assert part["shard"]["index"] == i
+        clips = {c["clip_uid"] for v in part["results"]["videos"] for c in v["clips"]}
+        assert clips == {u for u, k in owner.items() if k == i}
+    records = _records(pred2d)
+    assert list(records) == list(_records(full2d))  # all shards' records in the one shared folder
+    # a shard rerun with --overwrite recomputes its own clips' records only
+    assert predict_all(ds, pred2d, out, "--shard", "1/3", "--overwrite") == 0
+    again = _records(pred2d)
+    for rel, stamp in records.items():
+        assert (again[rel] != stamp) == (owner[rel.split("/")[0]] == 1), rel
+    # the VQ2D parts are `eagle merge` inputs too
+    merged = tmp_path / "merged.json"
+    parts = [str(p) for p in sorted(d.glob("pred2d.shard-*-of-3.json"))]
+    assert len(parts) == 3
+    assert run_cli(["merge", *parts, "--annotations", str(ds / "vq_val.json"), "--out", str(merged)]) == 0
+    assert merged.read_bytes() == full2d.read_bytes()
+    clip_parts = sorted(Path(f"{out}.parts").glob("*.json"))
+    assert [p.name for p in clip_parts] == sorted(p.name for p in Path(f"{full3d}.parts").glob("*.json"))
+    stamps = [p.stat().st_mtime_ns for p in clip_parts]
+    capsys.readouterr()
+    assert predict_all(ds, pred2d, out) == 0  # the same command without --shard assembles
+    assert f"(0 computed, {len(records)} reused)" in capsys.readouterr().err
+    assert [p.stat().st_mtime_ns for p in clip_parts] == stamps  # no clip lifted again
+    assert pred2d.read_bytes() == full2d.read_bytes()
+    assert out.read_bytes() == full3d.read_bytes()
+    assert _details(out) == _details(full3d)
+
+
+def test_predict_all_names_bad_scale_flags(ds, tmp_path, capsys):
+    capsys.readouterr()
+    assert predict_all(ds, tmp_path / "p.json", tmp_path / "r.json", "--shard", "2/2",
+                       "--gpus-per-task", "1") == 2
+    err = capsys.readouterr().err
+    assert "--shard" in err and "--gpus-per-task: expected only with --executor ray" in err
+    assert not list(tmp_path.iterdir())  # nothing written
 
 
 def test_leftover_temp_folders_are_found_in_one_scan(tmp_path):

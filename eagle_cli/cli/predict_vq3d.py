@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from eagle_cli.cli.scale_options import CpusOpt, ExecutorOpt, GpusOpt, RayAddressOpt, ShardOpt, parse_scale
 from eagle_cli.config import VQ3DConfig
+
+if TYPE_CHECKING:
+    from eagle_cli.model.runner import PredictSummary
 
 
 def _choices(key: str) -> str:
@@ -187,24 +190,26 @@ def predict_all(
     config: Annotated[Path | None, typer.Option("--config", help="YAML/TOML EagleConfig")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="config override, e.g. vq3d.zeta=2")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+    shard: ShardOpt = None,
+    executor: ExecutorOpt = "local",
+    ray_address: RayAddressOpt = None,
+    cpus_per_task: CpusOpt = None,
+    gpus_per_task: GpusOpt = None,
 ) -> int:
     """VQ2D then VQ3D in one go: `eagle predict vq2d` into --pred2d, then `eagle predict vq3d` into --out."""
     from rich.console import Console
 
-    from eagle_cli.model.runner import predict_vq2d as run_vq2d
-    from eagle_cli.utils.io import refuse_overwrite
-    from eagle_cli.vq3d.predict import VQ3DJob, check_inputs_exist, run_vq3d
-
-    cfg = _config(config, list(set_ or []))
-    check_inputs_exist({"annotations": annotations, "vq3d_annotations": vq3d_annotations, "mapping": mapping})
-    refuse_overwrite(out, overwrite)  # before the (long) 2D step
+    from eagle_cli.inputs import raise_problems, second_interrupt_exits
     from eagle_cli.model.provenance import geometry_source, weights_line
+    from eagle_cli.scale.shard import shard_file_name
+    from eagle_cli.vq3d.predict import VQ3DJob
+    from eagle_cli.vq3d.predict_all import predict_all as run_all
 
-    console = Console(stderr=True)
-    line = f"{weights_line(cfg)}; {geometry_source(geometry, vggt_weights)}"
-    s2 = run_vq2d(annotations, cache, pred2d, cfg, overwrite=overwrite, show_progress=not quiet,
-                  on_start=lambda: typer.echo(line, err=True))
-    console.print(f"VQ2D: {s2.num_queries} queries ({s2.computed} computed, {s2.reused} reused) -> {pred2d}")
+    shard_, exec_opts, scale_problems = parse_scale(
+        shard, executor, ray_address, cpus_per_task, gpus_per_task
+    )
+    raise_problems(scale_problems)
+    cfg = _config(config, list(set_ or []))
     job = VQ3DJob(
         annotations=vq3d_annotations,
         mapping=mapping,
@@ -220,8 +225,28 @@ def predict_all(
         overwrite=overwrite,
         cfg=cfg,
         progress=not quiet,
+        shard=shard_,
+        executor=exec_opts,
     )
-    s3 = run_vq3d(job)
+    console = Console(stderr=True)
+    line = f"{weights_line(cfg)}; {geometry_source(geometry, vggt_weights)}"
+
+    def vq2d_done(s2: PredictSummary) -> None:
+        console.print(f"VQ2D: {s2.num_queries} queries ({s2.computed} computed, {s2.reused} reused) -> "
+                      f"{s2.out}")
+
+    with second_interrupt_exits():
+        s = run_all(annotations, cache, pred2d, job, on_start=lambda: typer.echo(line, err=True),
+                    on_vq2d_done=vq2d_done)
+    s3 = s.vq3d
+    if shard_ is not None:
+        parts = shard_file_name(pred2d.name, "*", shard_.count)
+        console.print(
+            f"VQ3D shard {shard_}: {s3['queries']} queries saved under {s3['out']}/. When every shard is "
+            f"done, run once more without --shard (same options) to write {pred2d} and {out} from the saved "
+            f"records and clips (for the VQ2D file alone: `eagle merge` the {parts} files)"
+        )
+        return 0
     console.print(
         f"VQ3D: {s3['queries']} queries, {s3['with_pred_3d_vec_world']} with pred_3d_vec_world, "
         f"{s3['with_pred_3d_vec']} with pred_3d_vec -> {s3['out']}"

@@ -1,4 +1,4 @@
-"""The scale-out flags shared by `eagle preprocess` and `eagle predict vq2d|vq3d` (docs/scale-out.md)."""
+"""The scale-out flags shared by `eagle preprocess` and `eagle predict vq2d|vq3d|all` (docs/scale-out.md)."""
 
 from __future__ import annotations
 

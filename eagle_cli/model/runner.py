@@ -13,8 +13,10 @@ For `--out PRED.json`:
 A finished PRED.json is never overwritten without `overwrite=True`, which also recomputes every query.
 With a shard (`--shard I/N`, eagle_cli/scale/shard.py) PRED.json is a part file: the same layout for
 that shard's clips only, plus a top-level "shard" entry; `eagle merge` (eagle_cli/scale/merge.py)
-assembles the parts. `--executor ray` runs each clip as a Ray task (run_clip_task) writing the same
-records.
+assembles the parts. `part_out` writes that part file elsewhere while the records stay under
+PRED.json.queries/, shared by all shards (`eagle predict all --shard`: one unsharded rerun then writes
+PRED.json from the saved records). `--executor ray` runs each clip as a Ray task (run_clip_task)
+writing the same records.
 """
 
 from __future__ import annotations
@@ -512,6 +514,7 @@ def predict_vq2d(
     strict: bool = False,
     shard: Any = None,
     executor: Any = None,
+    part_out: str | os.PathLike[str] | None = None,
     on_start: Callable[[], None] | None = None,
 ) -> PredictSummary:
     """Run the 2D localizer over every valid query set; see the module docstring for the files.
@@ -519,6 +522,7 @@ def predict_vq2d(
     `shard` (eagle_cli.scale.shard.Shard): only that shard's clips; PRED.json is then a part file (the
     shard's clips only, and a top-level "shard" entry) for `eagle merge`. `executor`
     (eagle_cli.scale.executor.ExecutorOptions): `ray` runs one task per clip on a Ray cluster.
+    `part_out` (with `shard` only): the part file's path, the records staying under `out`.queries/.
 
     Every input is checked before any query runs (eagle_cli/model/query_checks.py): a query set that
     cannot run on the cache is skipped with a warning and gets an empty track (`strict`: an error).
@@ -530,12 +534,15 @@ def predict_vq2d(
     from eagle_cli.model.query_checks import check_queries
 
     ann_path, cache_dir, out = Path(annotations_path), Path(cache_dir), Path(out)
+    if part_out is not None and shard is None:
+        raise ValueError("part_out is for a shard's part file only")
+    written = out if part_out is None else Path(part_out)  # the file this run writes last
     inputs.raise_problems(
         inputs.check_int("--limit", limit, 0)
         + inputs.check_device("--device", cfg.backbone.device)
         + inputs.check_output("--out", out, "file")
     )
-    refuse_overwrite(out, overwrite)
+    refuse_overwrite(written, overwrite)
     if cfg.method == "eagle" or cfg.template.features == "backbone":
         from eagle_cli.model.backbones import check_backbone_files
 
@@ -564,7 +571,10 @@ def predict_vq2d(
         print(f"warning: skipping query {s.key}: {p}", file=sys.stderr)
     if on_start is not None:
         on_start()
-    if overwrite and queries_dir(out).exists():
+    if overwrite and shard_set is not None:  # only this shard's clips: other shards may share the folder
+        for uid in sorted(shard_set):
+            shutil.rmtree(queries_dir(out) / uid, ignore_errors=True)
+    elif overwrite and queries_dir(out).exists():
         shutil.rmtree(queries_dir(out))
     run = checked.usable
     todo = [s for s in run if load_record(record_path(out, s), chash, checked.inputs_hash[s.key]) is None]
@@ -604,9 +614,9 @@ def predict_vq2d(
     preds = build_predictions(annotations, tracks, shard_set)
     if shard is not None:
         preds["shard"] = {**shard.to_dict(), "clips": len(shard_set or ()), "queries": len(specs)}
-    atomic_write_json(out, preds)
+    atomic_write_json(written, preds)
     return PredictSummary(
-        out, len(specs), len(todo), reused, frames_done, seconds, cpu, chash, len(checked.skipped), shard
+        written, len(specs), len(todo), reused, frames_done, seconds, cpu, chash, len(checked.skipped), shard
     )
 
 

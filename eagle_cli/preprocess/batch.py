@@ -116,7 +116,7 @@ def preprocess_annotations(
             remove_stale_partials(out, job.clip_uid, leftovers[job.clip_uid])
     summary_name = SUMMARY_FILE
     if shard is not None:
-        summary_name = f"preprocess_summary.shard-{shard.index}-of-{shard.count}.json"
+        summary_name = shard.file_name(SUMMARY_FILE)
     return run_jobs(jobs, clips_dir, out, cfg, workers, strict, time_offset_s, console, show_progress,
                     executor=executor, summary_name=summary_name)
 

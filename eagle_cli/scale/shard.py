@@ -38,6 +38,17 @@ class Shard:
     def to_dict(self) -> dict[str, int]:
         return {"index": self.index, "count": self.count}
 
+    def file_name(self, name: str) -> str:
+        """`pred.json` -> `pred.shard-I-of-N.json`: a shard's own file beside a shared one."""
+        return shard_file_name(name, self.index, self.count)
+
+
+def shard_file_name(name: str, index: int | str, count: int) -> str:
+    """`pred.json` -> `pred.shard-<index>-of-<count>.json` (index "*": the glob of all the shards)."""
+    stem, dot, ext = name.rpartition(".")
+    tag = f"shard-{index}-of-{count}"
+    return f"{stem}.{tag}.{ext}" if dot and stem else f"{name}.{tag}"
+
 
 def parse_shard(text: str | None, option: str = "--shard") -> Shard | None:
     """'I/N' -> Shard(I, N) with 0 <= I < N; None -> None."""
