@@ -70,6 +70,12 @@ def test_resume_skips_finished_and_redoes_changed(tmp_path: Path, videos: Path) 
     make_set(tmp_path, videos, {"a": "good.mp4", "b": "good.mp4"})
     assert run(tmp_path, "--workers", "2") == 0
     assert statuses(tmp_path) == {"a": "done", "b": "done"}
+    # the bytes a clip reports are the bytes of its folder on disk
+    clips = json.loads((tmp_path / "cache" / "preprocess_summary.json").read_text())["clips"]
+    for c in clips:
+        folder = tmp_path / "cache" / c["clip_uid"]
+        on_disk = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+        assert c["bytes"] == on_disk > 0
     mtime = (tmp_path / "cache" / "a" / "frames.bin").stat().st_mtime_ns
     assert run(tmp_path, "--workers", "1") == 0
     assert statuses(tmp_path) == {"a": "skipped", "b": "skipped"}
@@ -202,3 +208,40 @@ def test_reader_errors(tmp_path: Path) -> None:
     (tmp_path / "a").mkdir()
     with pytest.raises(InputError, match="meta.json"):
         ClipCache.open(tmp_path, "a")
+
+
+def _clip_in_worker(task: tuple) -> tuple[str, str | None, int]:
+    """Runs in a pool worker: one clip through the worker's entry point, then the worker's settings."""
+    import cv2
+
+    from eagle_cli.preprocess.worker import run_task
+
+    res = run_task(task)
+    return res.status, os.environ.get("OPENBLAS_NUM_THREADS"), cv2.getNumThreads()
+
+
+@pytest.mark.parametrize("user_blas", [None, "3"])
+def test_pool_workers_get_one_blas_thread_and_their_share_of_opencv(
+    tmp_path: Path, videos: Path, monkeypatch: pytest.MonkeyPatch, user_blas: str | None
+) -> None:
+    """Workers start with OPENBLAS_NUM_THREADS=1 unless the user set it (kept), the driver's environment
+    is left as it was, and a clip task gives OpenCV the task's thread count (1 here)."""
+    from eagle_cli.config import PreprocessConfig
+    from eagle_cli.preprocess.batch import _start_pool
+    from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
+
+    if user_blas is None:
+        monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("OPENBLAS_NUM_THREADS", user_blas)
+    make_set(tmp_path, videos, {"a": "good.mp4"})
+    job = clip_jobs_from_annotations(json.loads((tmp_path / "vq.json").read_text()), "vq.json")[0]
+    task = (job, tmp_path / "clips" / "a.mp4", tmp_path / "cache", PreprocessConfig().model_dump(), 1, 0.0)
+    pool, _ = _start_pool(1)
+    try:
+        status, blas, cv_threads = pool.apply(_clip_in_worker, (task,))
+    finally:
+        pool.terminate()
+        pool.join()
+    assert (status, blas, cv_threads) == ("done", user_blas or "1", 1)
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == user_blas  # the driver's own environment

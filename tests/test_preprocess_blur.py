@@ -61,3 +61,20 @@ def test_blurred_copy_is_flagged_on_real_frames(shared: Path) -> None:
     flags = blur_flags(scores, window=100, ratio=0.35)
     assert np.flatnonzero(flags).tolist() == [12]
     assert not flags[11] and not flags[13]
+
+
+def test_rolling_median_equals_the_definition_frame_by_frame() -> None:
+    """The vectorised median against the docstring's definition, one window at a time (statistics.median
+    on the clipped window), for clips shorter than, as long as, and longer than the window; with ties."""
+    import statistics
+
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 2, 5, 39, 40, 100, 101, 257):
+        s = rng.uniform(0.0, 500.0, n)
+        if n:
+            s[::4] = s[0]  # ties
+        for window in (1, 2, 3, 4, 50, 100, 101, 300):
+            half = window // 2
+            want = [statistics.median(s[max(0, i - half) : min(n, i - half + window)].tolist())
+                    for i in range(n)]
+            assert rolling_median_centred(s, window).tolist() == want, (n, window)

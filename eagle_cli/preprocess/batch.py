@@ -35,7 +35,7 @@ from rich.text import Text
 from eagle_cli.config import PreprocessConfig
 from eagle_cli.errors import InputError
 from eagle_cli.preprocess.cache import leftover_dirs
-from eagle_cli.preprocess.clip import ClipResult, process_clip, remove_stale_partials
+from eagle_cli.preprocess.clip import ClipResult, limit_opencv_threads, process_clip, remove_stale_partials
 from eagle_cli.preprocess.jobs import ClipJob, clip_jobs_from_annotations, find_clip_video
 from eagle_cli.preprocess.worker import init_worker, run_task, warm_up
 from eagle_cli.utils.io import atomic_write_json, read_json
@@ -198,6 +198,7 @@ def _ray_task(args: tuple) -> ClipResult:
     def report(n: int) -> None:
         fault_point("preprocess_mid_clip")  # tests: a worker lost with the clip half written
 
+    limit_opencv_threads(threads)  # the task's --cpus-per-task
     return process_clip(job, video, cache_dir, PreprocessConfig(**cfg_dict), threads, offset, report)
 
 
@@ -238,12 +239,24 @@ def _run_serial(
         summary.interrupted = True
 
 
+# The environment of the spawned workers. They never call BLAS, but numpy's OpenBLAS starts a thread
+# per CPU at import, and those threads spin for a while: about 0.13 CPU-s per worker here, taken from
+# the other workers (one worker per CPU). A value the user has set is kept.
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def _start_pool(workers: int) -> tuple[Any, Any]:
     """(pool, progress queue): spawned workers (no inherited threads or locks) that stay up for the run's
     clips; each gets a no-op first so that its imports start at once."""
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
-    pool = ctx.Pool(workers, initializer=init_worker, initargs=(q,))
+    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
+    os.environ.update(added)  # a spawned process gets this process's environment when it starts
+    try:
+        pool = ctx.Pool(workers, initializer=init_worker, initargs=(q,))  # starts the workers now
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
     for _ in range(workers):
         pool.apply_async(warm_up)
     return pool, q

@@ -30,6 +30,9 @@ def laplacian_variance(grey: np.ndarray) -> float:
     return float(std[0, 0]) ** 2
 
 
+_ROWS = 4096  # full windows per np.median call: bounds the temporary copy at 4096 x window floats
+
+
 def rolling_median_centred(scores: np.ndarray, window: int) -> np.ndarray:
     """(n,) -> (n,) median over the centred window [i - window//2, i - window//2 + window) ∩ [0, n)."""
     s = np.asarray(scores, dtype=np.float64)
@@ -38,9 +41,22 @@ def rolling_median_centred(scores: np.ndarray, window: int) -> np.ndarray:
         raise ValueError(f"blur window must be >= 1, got {window}")
     out = np.empty(n, dtype=np.float64)
     half = window // 2
-    for i in range(n):
-        lo = i - half
-        out[i] = np.median(s[max(0, lo) : min(n, lo + window)])
+    # frames whose window lies wholly inside the clip: one vectorised median per block of rows (a
+    # Python loop of np.median calls cost about 20 us a frame); the same values, since a median
+    # depends only on the window's values
+    first, last = half, n - window + half  # i in [first, last] has lo = i - half >= 0, hi <= n
+    for a in range(first, last + 1, _ROWS):
+        b = min(last + 1, a + _ROWS)
+        rows = np.lib.stride_tricks.sliding_window_view(s[a - half : b - half + window - 1], window)
+        out[a:b] = np.median(rows, axis=1)
+    # the clipped windows near either end (all of them when the clip is shorter than the window):
+    # many share one span, so each distinct span's median is computed once
+    spans: dict[tuple[int, int], float] = {}
+    for i in (*range(min(first, n)), *range(max(last + 1, first, 0), n)):
+        lo, hi = max(0, i - half), min(n, i - half + window)
+        if (lo, hi) not in spans:
+            spans[lo, hi] = float(np.median(s[lo:hi]))
+        out[i] = spans[lo, hi]
     return out
 
 

@@ -29,7 +29,6 @@ import numpy as np
 
 from eagle_cli.errors import InputError
 from eagle_cli.geometry.letterbox import Letterbox
-from eagle_cli.utils.io import atomic_write_json
 
 FORMAT_NAME = "eagle-frame-cache"
 FORMAT_VERSION = 2  # 2: meta.json has the fingerprint and the hashes of frames.bin and the crops
@@ -354,6 +353,7 @@ class ClipCacheWriter:
         self._hash = hashlib.blake2b(digest_size=32)
         self._crop_hashes: dict[str, str] = {}
         self._params = [int(cv2.IMWRITE_JPEG_QUALITY), self.jpeg_quality]
+        self.bytes_written = 0  # every file of the clip folder, once `finish` has run
 
     @property
     def num_frames(self) -> int:
@@ -378,6 +378,7 @@ class ClipCacheWriter:
             raise RuntimeError(f"cannot encode {self.tmp / rel}")
         (self.tmp / rel).write_bytes(buf.tobytes())
         self._crop_hashes[key] = bytes_hash(buf.tobytes())
+        self.bytes_written += len(buf)
         return rel
 
     def finish(self, meta: dict[str, Any]) -> Path:
@@ -387,7 +388,8 @@ class ClipCacheWriter:
         os.fsync(self._fh.fileno())
         self._fh.close()
         self._fh = None
-        np.save(self.tmp / INDEX, np.asarray(self._offsets, dtype=np.int64))
+        index = np.asarray(self._offsets, dtype=np.int64)
+        np.save(self.tmp / INDEX, index)
         meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **meta}
         meta["clip_uid"] = self.clip_uid
         meta["num_frames"] = self.num_frames
@@ -402,7 +404,14 @@ class ClipCacheWriter:
         for key, c in meta.get("visual_crops", {}).items():
             c["hash"] = self._crop_hashes[key]
         meta["fingerprint"] = fingerprint_of(meta)
-        atomic_write_json(self.tmp / META, meta, indent=1)
+        # straight into the partial folder: nobody reads it before the folder is renamed, so a temp
+        # file and a rename of its own would add nothing; the fsync makes it durable before that rename
+        text = (json.dumps(meta, indent=1, allow_nan=True) + "\n").encode("utf-8")
+        with open(self.tmp / META, "wb") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.bytes_written += self._offsets[-1] + (self.tmp / INDEX).stat().st_size + len(text)
         final = self.cache_dir / self.clip_uid
         if final.exists() or final.is_symlink():  # redo of a changed or damaged clip: swap, drop the old
             old = self.cache_dir / f".{self.clip_uid}.old-{os.getpid()}"

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-import psutil
 
 from eagle_cli.errors import EagleError
 from eagle_cli.geometry.letterbox import make_letterbox
@@ -51,6 +50,15 @@ class ClipResult:
     bytes: int = 0
     message: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+def limit_opencv_threads(threads: int) -> None:
+    """Give OpenCV the worker's share of the CPUs (the decoder's `threads`). Left at its default (every
+    CPU), OpenCV's pool threads spin in sched_yield after each parallel cvtColor / Laplacian: with one
+    worker per CPU that spinning took CPU from the other workers (about 5 % of a 540p run here)."""
+    threads = max(1, int(threads))
+    if cv2.getNumThreads() != threads:
+        cv2.setNumThreads(threads)
 
 
 def file_hash(path: Path, chunk: int = 1 << 20) -> str:
@@ -96,8 +104,13 @@ def remove_stale_partials(cache_dir: Path, clip_uid: str, found: list[Path] | No
             pid = int(p.name.rsplit("-", 1)[1])
         except ValueError:
             pid = -1
-        if pid == os.getpid() or not psutil.pid_exists(pid):
-            shutil.rmtree(p, ignore_errors=True)
+        if pid != os.getpid():
+            # imported only when a crashed run left a folder: it adds ~20 ms to every worker's start
+            import psutil
+
+            if psutil.pid_exists(pid):
+                continue
+        shutil.rmtree(p, ignore_errors=True)
 
 
 def cached_state(cache_dir: Path, clip_uid: str, source_hash: str, params: dict[str, Any]) -> tuple[int, str]:
@@ -273,9 +286,9 @@ def _write_clip(
             "created_unix": time.time(),
         }
         container.close()
-        final = writer.finish(meta)
+        writer.finish(meta)
         res.frames, res.mapping = n, mapping.method
-        res.bytes = _dir_bytes(final)
+        res.bytes = writer.bytes_written
         res.extra = {"num_flagged": int(flags.sum()), "max_abs_time_error_s": mapping.max_abs_time_error_s}
     except BaseException:
         if writer is not None:
@@ -290,7 +303,3 @@ def _drop(p: Path) -> None:
         shutil.rmtree(p, ignore_errors=True)
     elif p.exists() or p.is_symlink():
         p.unlink()
-
-
-def _dir_bytes(p: Path) -> int:
-    return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())

@@ -9,7 +9,7 @@ import signal
 from types import SimpleNamespace
 from typing import Any
 
-from eagle_cli.preprocess.clip import ClipResult, process_clip
+from eagle_cli.preprocess.clip import ClipResult, limit_opencv_threads, process_clip
 
 _progress_queue: Any = None
 
@@ -29,6 +29,7 @@ def run_task(args: tuple) -> ClipResult:
         if q is not None:
             q.put(n)
 
+    limit_opencv_threads(threads)
     return process_clip(job, video, cache_dir, SimpleNamespace(**cfg_dict), threads, offset, report)
 
 
