@@ -5,14 +5,18 @@ the JPEG encoders at hand, disk bytes per frame, read-back speed, hash speed and
 clip lengths.
 
 Videos are generated here (H.264, moving textured content with burnt-in frame codes). Timings are
-CPU seconds (the bench machine is shared; wall time is reported too). Usage:
+CPU seconds (the bench machine is shared; wall time and the load average are reported too). Usage:
     python bench/bench_preprocess.py [--quick] [--floor-only [--heights 540,1080] [--repeats 3] [--json F]]
+(`--json F` merges: rows of F that this run did not measure, e.g. the other height, are kept.)
 """
 
 from __future__ import annotations
 
+import argparse
+import hashlib
 import json
 import multiprocessing as mp
+import os
 import resource
 import subprocess
 import sys
@@ -107,13 +111,18 @@ def _floor_run(paths: list[str], workers: int, size: int, quality: int,
 
 
 def _budget(path: str, size: int, quality: int) -> dict[str, float]:
-    """Per-frame milliseconds of each stage of the pipeline, one thread, in this process."""
+    """Milliseconds of each stage of the pipeline, one thread, in this process: per frame (decode,
+    resize, blur, encode, hash of the stored JPEG, write) and per clip (opening the video, which also
+    probes the stream; hashing the source file; finishing the clip folder: index, meta.json, the two
+    fsyncs and the rename, wall and CPU)."""
     import av
     import cv2
     import numpy as np
 
     from eagle_cli.geometry.letterbox import make_letterbox
     from eagle_cli.preprocess.blur import laplacian_variance
+    from eagle_cli.preprocess.cache import ClipCacheWriter
+    from eagle_cli.preprocess.clip import file_hash
 
     enc: dict[str, object] = {}
     try:
@@ -129,7 +138,7 @@ def _budget(path: str, size: int, quality: int) -> dict[str, float]:
         enc["encode_turbojpeg"] = lambda img: tj.encode(img, quality=quality)
     except (ImportError, RuntimeError, OSError):  # the package needs libturbojpeg.so
         pass
-    t = {k: 0.0 for k in ("decode", "resize", "blur", "encode", "write", *enc)}
+    t = {k: 0.0 for k in ("decode", "resize", "blur", "encode", "hash", "write", *enc)}
     n = 0
     params = [int(cv2.IMWRITE_JPEG_QUALITY), quality]
     with av.open(path) as c, tempfile.TemporaryFile() as fh:
@@ -152,17 +161,41 @@ def _budget(path: str, size: int, quality: int) -> dict[str, float]:
             t3 = time.perf_counter()
             ok, buf = cv2.imencode(".jpg", canvas, params)
             t4 = time.perf_counter()
-            fh.write(buf.data)
+            hashlib.blake2b(buf.data, digest_size=32).digest()  # ClipCacheWriter hashes frames.bin
             t5 = time.perf_counter()
+            fh.write(buf.data)
+            t6 = time.perf_counter()
             for k, fn in enc.items():
                 ta = time.perf_counter()
                 fn(canvas)
                 t[k] += time.perf_counter() - ta
             for k, dt in (("decode", t1 - t0), ("resize", t2 - t1), ("blur", t3 - t2), ("encode", t4 - t3),
-                          ("write", t5 - t4)):
+                          ("hash", t5 - t4), ("write", t6 - t5)):
                 t[k] += dt
             n += 1
-    return {k: 1000 * v / max(n, 1) for k, v in t.items()}
+    out = {f"{k}_ms_per_frame": 1000 * v / max(n, 1) for k, v in t.items()}
+    reps = 5
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        av.open(path).close()
+    out["open_ms_per_clip"] = 1000 * (time.perf_counter() - t0) / reps
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        file_hash(Path(path))
+    out["source_hash_ms_per_clip"] = 1000 * (time.perf_counter() - t0) / reps
+    wall = cpu = 0.0
+    with tempfile.TemporaryDirectory(prefix="bench_finish_") as d:
+        for r in range(reps):  # a clip's worth of frames, then only the finish is timed
+            w = ClipCacheWriter(Path(d), f"c{r}", quality)
+            for _ in range(n):
+                w.add_frame_bgr(canvas)
+            meta = {"blur": {"scores": [1.0] * n, "flags": [False] * n}, "visual_crops": {}}
+            c0, t0 = time.process_time(), time.perf_counter()
+            w.finish(meta)
+            wall, cpu = wall + time.perf_counter() - t0, cpu + time.process_time() - c0
+    out["finish_ms_per_clip"] = 1000 * wall / reps
+    out["finish_cpu_ms_per_clip"] = 1000 * cpu / reps
+    return out
 
 
 def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
@@ -197,6 +230,7 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
             jobs = clip_jobs_from_annotations(ann, "bench")
             paths = [str(clips / f"{u}.mp4") for u in uids]
             floor, pipe, floor_cpu, pipe_cpu = [], [], [], []
+            load_before = os.getloadavg()  # wall times are distorted when other processes load the machine
             for r in range(repeats):
                 n_floor, wall_f, cpu_f = _floor_run(paths, 2, cfg.size, cfg.jpeg_quality, threads)
                 cache = tmp / f"cache{r}"
@@ -211,9 +245,11 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
                 assert n_pipe == n_floor, (n_pipe, n_floor)
                 floor.append(wall_f)
                 pipe.append(wall_p)
+            load = [round(x, 2) for x in (*load_before, *os.getloadavg())]
             kw = {"video": label, "clips": clips_n, "frames_per_clip": frames, "workers": 2,
                   "repeats": repeats, "floor_decoder_threads": threads,
-                  "preprocess_decoder_threads": pipeline_threads or "default (cpus // workers)"}
+                  "preprocess_decoder_threads": pipeline_threads or "default (cpus // workers)",
+                  "load_avg_1_5_15_before_after": load}
             rows.append({"bench": BENCH, "metric": "floor_fps_wall_2workers", "value": n_floor / min(floor),
                          "unit": "frames/s", **kw})
             rows.append({"bench": BENCH, "metric": "preprocess_fps_wall_2workers_whole_run",
@@ -226,8 +262,13 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_cpu_whole_run",
                          "value": sum(floor_cpu) / sum(pipe_cpu), "unit": "x", **kw,
                          "floor_cpu_s": floor_cpu, "preprocess_cpu_s": pipe_cpu})
+            n_all = n_floor * repeats  # CPU milliseconds per frame over whole runs, start-up included
+            rows.append({"bench": BENCH, "metric": "floor_cpu_ms_per_frame",
+                         "value": 1000 * sum(floor_cpu) / n_all, "unit": "ms", **kw})
+            rows.append({"bench": BENCH, "metric": "preprocess_cpu_ms_per_frame",
+                         "value": 1000 * sum(pipe_cpu) / n_all, "unit": "ms", **kw})
             for k, ms in _budget(paths[0], cfg.size, cfg.jpeg_quality).items():
-                rows.append({"bench": BENCH, "metric": f"budget_{k}_ms_per_frame", "value": ms, "unit": "ms",
+                rows.append({"bench": BENCH, "metric": f"budget_{k}", "value": ms, "unit": "ms",
                              "video": label, "threads": 1})
     return rows
 
@@ -312,26 +353,71 @@ def run(quick: bool = False) -> list[dict]:
     return rows + run_floor(quick)
 
 
-if __name__ == "__main__":
-    if "--floor-only" in sys.argv:  # [--heights 540,1080] [--repeats 2]
-        a = sys.argv
-        hs = (540, 1080)
-        if "--heights" in a:
-            hs = tuple(int(x) for x in a[a.index("--heights") + 1].split(","))
-        reps = int(a[a.index("--repeats") + 1]) if "--repeats" in a else 2
-        pt = int(a[a.index("--decoder-threads") + 1]) if "--decoder-threads" in a else None
-        ft = int(a[a.index("--floor-threads") + 1]) if "--floor-threads" in a else 1
-        rows = run_floor("--quick" in a, repeats=reps, heights=hs, threads=ft, pipeline_threads=pt)
-        if "--json" in a:
-            from run_all import machine
+def _positive_ints(text: str) -> tuple[int, ...]:
+    try:
+        out = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected heights like 540,1080; got {text!r}") from None
+    if not out or min(out) < 16:
+        raise argparse.ArgumentTypeError(f"expected heights >= 16, got {text!r}")
+    return out
 
-            from eagle_cli.utils.io import atomic_write_json
 
-            atomic_write_json(a[a.index("--json") + 1], {"bench": "bench_preprocess --floor-only",
-                              "machine": machine(), "argv": a[1:], "rows": rows,
-                              "date": time.strftime("%Y-%m-%d")}, indent=2)
+def _merge_rows(path: Path, rows: list[dict], today: str) -> tuple[list[dict], list[str]]:
+    """This run's rows (dated today) plus the rows of the existing file at `path` that this run did not
+    measure (another height, an encoder not installed now), which keep their own date. Returns (rows,
+    the kept rows' names) so that running one height at a time never drops the other's results."""
+    for r in rows:
+        r["date"] = today
+    if not path.is_file():
+        return rows, []
+    old = json.loads(path.read_text())
+    have = {(r["metric"], r.get("video")) for r in rows}
+    kept = [{**r, "date": r.get("date", old.get("date"))} for r in old.get("rows", [])
+            if (r.get("metric"), r.get("video")) not in have]
+    return rows + kept, [f"{r['metric']} ({r.get('video')}, {r['date']})" for r in kept]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smaller inputs")
+    ap.add_argument("--floor-only", action="store_true", help="only preprocess vs the floor, and the budget")
+    ap.add_argument("--heights", type=_positive_ints, default=(540, 1080), help="16:9 heights, e.g. 540")
+    ap.add_argument("--repeats", type=int, default=2, help="alternated floor / preprocess runs per height")
+    ap.add_argument("--decoder-threads", type=int, default=None, help="PyAV threads per preprocess clip")
+    ap.add_argument("--floor-threads", type=int, default=1, help="PyAV threads per floor clip")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="--floor-only: write the rows here (rows of other heights already there are kept)")
+    a = ap.parse_args(argv)
+    if a.repeats < 1:
+        ap.error(f"--repeats: expected >= 1, got {a.repeats}")
+    if not a.floor_only:
+        for flag, given in (("--json", a.json is not None), ("--heights", a.heights != (540, 1080)),
+                            ("--repeats", a.repeats != 2)):
+            if given:  # the full bench writes bench/results/preprocess.json through bench/run_all.py
+                ap.error(f"{flag} is for --floor-only runs")
+        rows = run(quick=a.quick)
     else:
-        rows = run(quick="--quick" in sys.argv)
+        rows = run_floor(a.quick, repeats=a.repeats, heights=a.heights, threads=a.floor_threads,
+                         pipeline_threads=a.decoder_threads)
     for r in rows:
         extra = {k: v for k, v in r.items() if k not in ("bench", "metric", "value", "unit")}
-        print(f"{r['metric']:34s} {r['value']:12.2f} {r['unit']:22s} {extra}")
+        print(f"{r['metric']:38s} {r['value']:12.2f} {r['unit']:22s} {extra}")
+    if a.json is not None:
+        from run_all import machine
+
+        from eagle_cli.utils.io import atomic_write_json
+
+        today = time.strftime("%Y-%m-%d")
+        merged, kept = _merge_rows(a.json, rows, today)
+        if kept:
+            print(f"{a.json}: kept {len(kept)} row(s) this run did not measure: {', '.join(kept)}",
+                  file=sys.stderr)
+        atomic_write_json(a.json, {"bench": "bench_preprocess --floor-only", "machine": machine(),
+                                   "argv": sys.argv[1:] if argv is None else argv, "rows": merged,
+                                   "date": today}, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
