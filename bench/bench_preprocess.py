@@ -262,6 +262,9 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_cpu_whole_run",
                          "value": sum(floor_cpu) / sum(pipe_cpu), "unit": "x", **kw,
                          "floor_cpu_s": floor_cpu, "preprocess_cpu_s": pipe_cpu})
+            for when, v in (("before", load[0]), ("after", load[3])):
+                rows.append({"bench": BENCH, "metric": f"load_avg_1min_{when}", "value": v, "unit": "load",
+                             "video": label, "cpus": os.cpu_count()})
             n_all = n_floor * repeats  # CPU milliseconds per frame over whole runs, start-up included
             rows.append({"bench": BENCH, "metric": "floor_cpu_ms_per_frame",
                          "value": 1000 * sum(floor_cpu) / n_all, "unit": "ms", **kw})
