@@ -421,6 +421,10 @@ class TrainConfig(_Section):
     rho: float = Field(1.0, description="L = L_seg + rho L_tck")
     hinge_threshold: float = Field(0.05, description="L_tck: label values below this are background (hinge)")
     grad_clip: float = Field(1.0, gt=0, description="gradient norm clip")
+    fusion_pyramid: bool = Field(
+        True, description="L_seg on the fused map with the GLM's scale pyramid, as inference computes it "
+        "(false: the GLM at the query's scale only)"
+    )
     checkpoint_every: int = Field(50, ge=1, description="write the run's checkpoint every K iterations")
     seed: int = 0
     n_augment: int = Field(

@@ -237,16 +237,25 @@ def test_a_few_iterations_on_one_episode_lower_its_loss_and_every_part_gets_grad
     store = FeatureStore(loc, 2**28)
     opt = torch.optim.AdamW(weights.parameters(), lr=5e-3, weight_decay=0.0)
     losses = []
+    reached: set[str] = set()
+    parts = ("label_encoder", "weight_encoder", "fusion.kappa", "fusion.decoder", "glm_label")
     for step in range(8):
         out = episode_loss(loc, ep, tcfg.train, store.get)
         opt.zero_grad()
         out["loss"].backward()
         if step == 0:
-            for part in ("label_encoder", "weight_encoder", "fusion.kappa", "fusion.decoder", "glm_label"):
-                grads = [p.grad for n, p in weights.named_parameters() if n.startswith(part)]
-                assert any(g is not None and float(g.abs().sum()) > 0 for g in grads), part
             assert weights.log_reg_delta.grad is not None and float(weights.log_reg_delta.grad) != 0
             assert weights.log_reg_lambda.grad is not None and float(weights.log_reg_lambda.grad) != 0
+            # the residual decoder's output conv starts at 0, so kappa's gradient is exactly 0 at step 0
+            # and appears once that conv has moved
+            kappa = [p.grad for n, p in weights.named_parameters() if n.startswith("fusion.kappa")]
+            assert all(g is None or float(g.abs().sum()) == 0 for g in kappa)
+        for part in parts:
+            grads = [p.grad for n, p in weights.named_parameters() if n.startswith(part)]
+            if any(g is not None and float(g.abs().sum()) > 0 for g in grads):
+                reached.add(part)
+        if step == 1:
+            assert reached == set(parts)
         opt.step()
         losses.append(float(out["loss"].detach()))
     assert losses[-1] < 0.9 * losses[0], losses
@@ -286,6 +295,48 @@ def test_resume_continues_bit_for_bit(tmp_path: Path) -> None:
 
 
 # -- checkpoint format ---------------------------------------------------------------------------
+
+
+def test_the_untrained_residual_model_is_the_weight_free_fusion_and_class_balance() -> None:
+    from eagle_cli.model.fusion import RESIDUAL_EPS, weight_free_fusion
+    from eagle_cli.model.label_encoder import WeightFreeWeightEncoder
+
+    cfg = EagleConfig()
+    torch.manual_seed(5)
+    w = EagleWeights(cfg)
+    assert w.residual and w.fusion.residual and w.weight_encoder.residual
+    gen = torch.Generator().manual_seed(1)
+    amm_out = torch.randn(2, cfg.amm.label_dim, 9, 11, generator=gen)
+    a = torch.rand(2, 9, 11, generator=gen)
+    a[0, :3] = 0.0  # exact zeros: clamped to eps, far below any threshold
+    score = torch.rand(2, 9, 11, generator=gen)
+    p_wf = weight_free_fusion(a, score, torch.tensor([3.0, 1.0]))
+    with torch.no_grad():
+        p = w.fusion(amm_out, torch.rand(2, 9, 11, generator=gen), p_wf)
+    # sigmoid(logit(q)) = q up to float32 rounding, for q = clamp(p_wf, eps, 1 - eps)
+    torch.testing.assert_close(p, p_wf.clamp(RESIDUAL_EPS, 1 - RESIDUAL_EPS), rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="weight-free p"):
+        w.fusion.logits(amm_out, score)
+    mask = (torch.rand(3, 1, 9, 11, generator=gen) > 0.7).float()
+    valid = torch.ones_like(mask)
+    valid[:, :, :, :2] = 0
+    with torch.no_grad():
+        got = w.weight_encoder(mask, valid)
+    want = WeightFreeWeightEncoder(True)(mask, valid)
+    assert got.shape == (3, cfg.amm.label_dim, 9, 11)
+    assert torch.equal(got, want.expand_as(got))  # x exp(0) = x, exactly
+
+
+def test_a_format_1_checkpoint_still_loads_as_the_direct_form(tmp_path: Path) -> None:
+    cfg = EagleConfig()
+    direct = EagleWeights(cfg, residual=False)
+    payload = checkpoint_payload(direct, cfg)
+    assert payload["format_version"] == 1
+    save_checkpoint(tmp_path / "v1.pt", payload)
+    back = load_weights(tmp_path / "v1.pt", cfg)
+    assert not back.residual and not back.fusion.residual
+    assert all(torch.equal(v, direct.state_dict()[k]) for k, v in back.state_dict().items())
+    assert checkpoint_payload(EagleWeights(cfg), cfg)["format_version"] == FORMAT_VERSION == 2
 
 
 def test_checkpoint_errors_name_the_file(tmp_path: Path) -> None:

@@ -14,7 +14,9 @@ centres on pixel centres) and thresholded to the mask.
 
 Learned fusion (trained by `eagle train`, part of `learned.EagleWeights`): kappa = conv3x3-BN-ReLU
 (1 -> D) on the GLM map h / h_query (the raw response relative to the query's own peak), decoder =
-conv3x3-ReLU-conv3x3 (D -> 1) logits on A_sigma(F) + kappa(H_J), p = sigmoid.
+conv3x3-ReLU-conv3x3 (D -> 1) logits on A_sigma(F) + kappa(H_J), p = sigmoid. In the residual form
+(what `eagle train` writes now) the decoder's logits are added to logit(p_wf), the weight-free p above:
+training starts from the weight-free model and learns where to correct it.
 
 Box: the bounding rectangle of the mask component holding a peak of p (with
 `fusion.merge_glm_box`, also every component overlapping the GLM's target box: centred on the GLM
@@ -48,6 +50,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+# p_wf is clamped to [eps, 1 - eps] before its logit: far below any mask threshold or min_peak
+RESIDUAL_EPS = 1e-4
+
 
 def weight_free_fusion(
     amm_fg: torch.Tensor,
@@ -71,22 +76,40 @@ def weight_free_fusion(
 
 
 class LearnedFusion(nn.Module):
-    """kappa (conv-bn-relu, 1 -> D) + decoder (D -> 1 logits)."""
+    """kappa (conv-bn-relu, 1 -> D) + decoder (D -> 1 logits).
 
-    def __init__(self, channels: int, hidden: int = 16) -> None:
+    Direct form (format-1 checkpoints): logits = D(A_sigma(F) + kappa(H)), as the paper writes it.
+    Residual form (format 2): logits = logit(p_wf) + D(A_sigma(F) + kappa(H)) with D's last conv at 0, so
+    the untrained model is the weight-free fusion p_wf and training learns a correction to it."""
+
+    def __init__(self, channels: int, hidden: int = 16, residual: bool = False) -> None:
         super().__init__()
+        self.residual = residual
         self.kappa = nn.Sequential(nn.Conv2d(1, channels, 3, padding=1), nn.BatchNorm2d(channels), nn.ReLU())
         self.decoder = nn.Sequential(
             nn.Conv2d(channels, hidden, 3, padding=1), nn.ReLU(), nn.Conv2d(hidden, 1, 3, padding=1)
         )
+        if residual:
+            nn.init.zeros_(self.decoder[2].weight)
+            nn.init.zeros_(self.decoder[2].bias)
 
-    def logits(self, amm_out: torch.Tensor, glm_map: torch.Tensor) -> torch.Tensor:
-        """amm_out (B, D, H, W), glm_map (B, H, W) -> segmentation logits (B, H, W)."""
-        return self.decoder(amm_out + self.kappa(glm_map[:, None]))[:, 0]
+    def logits(
+        self, amm_out: torch.Tensor, glm_map: torch.Tensor, base_p: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """amm_out (B, D, H, W), glm_map (B, H, W), base_p (B, H, W) the weight-free p (residual form)
+        -> segmentation logits (B, H, W)."""
+        out = self.decoder(amm_out + self.kappa(glm_map[:, None]))[:, 0]
+        if self.residual:
+            if base_p is None:
+                raise ValueError("the residual fusion needs the weight-free p")
+            out = out + torch.logit(base_p.clamp(RESIDUAL_EPS, 1.0 - RESIDUAL_EPS))
+        return out
 
-    def forward(self, amm_out: torch.Tensor, glm_map: torch.Tensor) -> torch.Tensor:
-        """amm_out (B, D, H, W), glm_map (B, H, W) -> p (B, H, W) in (0, 1)."""
-        return torch.sigmoid(self.logits(amm_out, glm_map))
+    def forward(
+        self, amm_out: torch.Tensor, glm_map: torch.Tensor, base_p: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """-> p (B, H, W) in (0, 1)."""
+        return torch.sigmoid(self.logits(amm_out, glm_map, base_p))
 
 
 def upsample_cells_to_pixels(p_cells: np.ndarray, stride: int, size: int) -> np.ndarray:

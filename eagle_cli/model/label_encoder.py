@@ -14,8 +14,10 @@ Weight-free defaults (no checkpoint; documented, used by default):
   fractions, floored at 0.05, W clipped to [0.3, 3]). With W disabled (ablation 'w/o W'): W = 1.
 
 Learned versions (`LearnedLabelEncoder`, `LearnedWeightEncoder`): small conv nets on the cell
-mask (LWL style, D = cfg.amm.label_dim); LWL initialises W's last conv to weight 0, bias 1 so that
-W starts at 1. They load from the fusion checkpoint (`label_encoder.*`, `weight_encoder.*`).
+mask (LWL style, D = cfg.amm.label_dim). W is either LWL's (last conv at weight 0, bias 1, so W starts
+at 1) or, in the residual form of format-2 checkpoints, the weight-free class balance times a learned
+positive factor that starts at 1. They load from the fusion checkpoint (`label_encoder.*`,
+`weight_encoder.*`).
 """
 
 from __future__ import annotations
@@ -102,10 +104,13 @@ class LearnedLabelEncoder(nn.Module):
 
 
 class LearnedWeightEncoder(nn.Module):
-    """Trainable W_theta, same shape as P; last conv initialised to weight 0, bias 1 (LWL)."""
+    """Trainable W_theta, same shape as P. Direct form (format 1): W = net(mask), last conv initialised to
+    weight 0, bias 1 (LWL), so W starts at 1. Residual form (format 2): W = W_wf(mask) x exp(net(mask))
+    with the last conv at 0, so W starts at the weight-free class balance and learns a positive factor."""
 
-    def __init__(self, out_channels: int = 16, hidden: int = 16) -> None:
+    def __init__(self, out_channels: int = 16, hidden: int = 16, residual: bool = False) -> None:
         super().__init__()
+        self.residual = residual
         self.net = nn.Sequential(
             nn.Conv2d(1, hidden, 3, padding=1),
             nn.ReLU(inplace=True),
@@ -116,8 +121,14 @@ class LearnedWeightEncoder(nn.Module):
         last = self.net[-1]
         assert isinstance(last, nn.Conv2d)
         nn.init.zeros_(last.weight)
-        nn.init.ones_(last.bias)
+        if residual:
+            nn.init.zeros_(last.bias)
+        else:
+            nn.init.ones_(last.bias)
+        self._base = WeightFreeWeightEncoder(True)
 
     def forward(self, mask_cells: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         w = self.net(mask_cells)
+        if self.residual:
+            return self._base(mask_cells, valid) * torch.exp(w)
         return w if valid is None else w * valid

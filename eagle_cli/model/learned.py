@@ -10,9 +10,10 @@
 - the steepest-descent regularisations delta (AMM) and lambda (GLM), as log-parameters.
 
 Checkpoint file (torch, read with ``weights_only=True``): a dict with ``format`` = FORMAT_NAME,
-``format_version``, ``backbone`` {name, taps, channels}, ``config`` (the full EagleConfig that trained it),
-``state_dict``, and, for training runs, ``train`` (iteration, optimiser state). A newer format version or a
-backbone other than the one configured fails with an InputError naming the file.
+``format_version`` (2: the residual fusion and W, what training writes; 1: the direct form), ``backbone``
+{name, taps, channels}, ``config`` (the full EagleConfig that trained it), ``state_dict``, and, for
+training runs, ``train`` (iteration, optimiser state). A newer format version or a backbone other than
+the one configured fails with an InputError naming the file.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from eagle_cli.model.fusion import LearnedFusion
 from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
 
 FORMAT_NAME = "eagle-vq-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: residual fusion and W (what `eagle train` writes); 1: the direct form, still read
 DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "eagle_default.pt"
 
 
@@ -70,13 +71,14 @@ class DistanceLabelEncoder(nn.Module):
 class EagleWeights(nn.Module):
     """Everything `eagle train` learns (see the module docstring)."""
 
-    def __init__(self, cfg: EagleConfig) -> None:
+    def __init__(self, cfg: EagleConfig, residual: bool = True) -> None:
         super().__init__()
         d = cfg.amm.label_dim
         g = cfg.glm
+        self.residual = residual
         self.label_encoder = LearnedLabelEncoder(d)
-        self.weight_encoder = LearnedWeightEncoder(d)
-        self.fusion = LearnedFusion(d)
+        self.weight_encoder = LearnedWeightEncoder(d, residual=residual)
+        self.fusion = LearnedFusion(d, residual=residual)
         self.glm_label = DistanceLabelEncoder(
             bins=12,
             bin_width=0.5,
@@ -93,11 +95,14 @@ class EagleWeights(nn.Module):
 
     @torch.no_grad()
     def init_like_weight_free(self, gain_amm: float = 4.0, gain_glm: float = 2.0, small: float = 0.1) -> None:
-        """Start near the weight-free model, so that short CPU runs refine a working model: P's channel 0
-        is the mask itself and channel 1 is left to the GLM, kappa puts relu(h / h_query) on channel 1,
-        and the decoder starts as logit = gain_amm x F_N[0] + gain_glm x F_N[1] - (gain_amm + gain_glm) / 2
-        (both branches at half strength give p = 0.5). Every other weight keeps a small random value
-        (x `small`) to break the symmetry of the remaining channels."""
+        """Start at (residual form) or near (direct form) the weight-free model, so that short CPU runs
+        refine a working model. Both forms: P's channel 0 is the mask itself (what the weight-free
+        read-out calibrates) and channel 1 is left to the GLM. Residual form: W and the decoder's last
+        conv start at 0 (see LearnedWeightEncoder, LearnedFusion), so p is the weight-free p.
+        Direct form: kappa puts relu(h / h_query) on channel 1 and the decoder starts as logit =
+        gain_amm x F_N[0] + gain_glm x F_N[1] - (gain_amm + gain_glm) / 2 (both branches at half strength
+        give p = 0.5). Every other weight keeps a small random value (x `small`) to break the symmetry of
+        the remaining channels."""
         enc = self.label_encoder.net
         for conv in (enc[0], enc[2], enc[4]):
             conv.weight.mul_(small)
@@ -110,6 +115,8 @@ class EagleWeights(nn.Module):
         enc[4].weight[:2].zero_()
         enc[4].bias[:2].zero_()
         enc[4].weight[0, 0, 0, 0] = 1.0
+        if self.residual:
+            return
         kappa = self.fusion.kappa[0]
         kappa.weight.zero_()
         kappa.bias.zero_()
@@ -147,7 +154,7 @@ def backbone_signature(cfg: EagleConfig) -> dict[str, Any]:
 def checkpoint_payload(weights: EagleWeights, cfg: EagleConfig, train: dict[str, Any] | None = None) -> dict:
     out: dict[str, Any] = {
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format_version": FORMAT_VERSION if weights.residual else 1,
         "backbone": backbone_signature(cfg),
         "config": cfg.model_dump(mode="json"),
         "state_dict": {k: v.detach().clone() for k, v in weights.state_dict().items()},
@@ -205,7 +212,7 @@ def load_weights(path: str | Path, cfg: EagleConfig) -> EagleWeights:
     """The checkpoint's EagleWeights for `cfg` (backbone and label_dim checked)."""
     data = read_checkpoint(path)
     check_backbone(path, data, cfg)
-    weights = EagleWeights(cfg)
+    weights = EagleWeights(cfg, residual=data["format_version"] >= 2)
     try:
         weights.load_state_dict(data["state_dict"])
     except RuntimeError as exc:

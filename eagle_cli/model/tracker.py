@@ -50,7 +50,7 @@ from eagle_cli.model.fusion import (
     upsample_cells_to_pixels,
     weight_free_fusion,
 )
-from eagle_cli.model.glm import LocalisationModel, target_size_cells
+from eagle_cli.model.glm import GLMResponse, LocalisationModel, target_size_cells
 from eagle_cli.model.label_encoder import WeightFreeWeightEncoder
 from eagle_cli.model.learned import EagleWeights, load_weights, resolve_checkpoint
 from eagle_cli.model.memory import admits, mask_bbox
@@ -237,6 +237,31 @@ class EagleLocalizer:
             return v, v
         return float(np.sqrt(max(out.s_conf, 0.0) * v)), v
 
+    def fused_logits(
+        self, amm: AppearanceModel, glm: LocalisationModel, amm_out: torch.Tensor, resp: GLMResponse
+    ) -> torch.Tensor | None:
+        """The learned decoder's logits (B, H, W) on the cell grid, or None for the weight-free fusion."""
+        if self.learned_fusion is None:
+            return None
+        fc = self.cfg.fusion
+        base = None
+        if self.learned_fusion.residual:
+            base = weight_free_fusion(
+                amm.foreground(amm_out), resp.score, resp.size_cells, fc.mode, fc.glm_weight
+            )
+        return self.learned_fusion.logits(amm_out, resp.raw / glm.h_ref, base)
+
+    def fused_probability(
+        self, amm: AppearanceModel, glm: LocalisationModel, amm_out: torch.Tensor, resp: GLMResponse
+    ) -> torch.Tensor:
+        """p (B, H, W) in [0, 1] on the cell grid: the learned decoder's, or the weight-free fusion."""
+        logits = self.fused_logits(amm, glm, amm_out, resp)
+        if logits is not None:
+            return torch.sigmoid(logits)
+        fc = self.cfg.fusion
+        a = amm.foreground(amm_out)
+        return weight_free_fusion(a, resp.score, resp.size_cells, fc.mode, fc.glm_weight)
+
     # -- track one frame ---------------------------------------------------------------------
     @torch.no_grad()
     def track(self, feat: torch.Tensor, timings: dict[str, float]) -> tuple[list[FrameOutput], float]:
@@ -253,11 +278,7 @@ class EagleLocalizer:
         t1 = time.process_time()
         resp = st.glm.respond(feat)
         t2 = time.process_time()
-        if self.learned_fusion is not None:
-            p_cells = self.learned_fusion(amm_out, resp.raw / st.glm.h_ref)[0]
-        else:
-            a = st.amm.foreground(amm_out)
-            p_cells = weight_free_fusion(a, resp.score, resp.size_cells, fc.mode, fc.glm_weight)[0]
+        p_cells = self.fused_probability(st.amm, st.glm, amm_out, resp)[0]
         size = feat.shape[-1] * stride
         p_np = p_cells.numpy()
         prob = upsample_cells_to_pixels(p_np, stride, size)

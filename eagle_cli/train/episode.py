@@ -5,8 +5,10 @@ same `EagleLocalizer.initialize` the inference uses, with the memories in differ
 and the DCF c (GLM) are unrolled steepest-descent iterates, functions of P, W, the GLM labels and the
 regularisations. Then, for each later frame j:
 
-- L_seg: the Lovasz hinge of the decoder's logits D(A_sigma(F_j) + kappa(h_j / h_query)) against M_j on the
-  feature grid (area-averaged mask >= 0.5), the GLM map taken at the query's scale;
+- L_seg: the Lovasz hinge of the decoder's logits (`EagleLocalizer.fused_logits`: logit(p_wf) +
+  D(A_sigma(F_j) + kappa(h_j / h_query)) in the residual form) against M_j on the feature grid (area-averaged
+  mask >= 0.5), the GLM map taken over the inference's scale pyramid (`train.fusion_pyramid`; else at the
+  query's scale);
 - L_tck: DiMP's hinge loss of every GLM iterate's scores on frame j (its target window at the target's
   canonical scale; the whole frame at the query's scale when the target is absent) against the Gaussian
   label, averaged over the iterates;
@@ -101,8 +103,11 @@ def episode_loss(
         h, w = feat.shape[-2:]
         gt = cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) >= 0.5
         amm_out = amm.apply(feat)
-        resp = glm.respond(feat, scales=(1.0,))
-        logits = loc.weights.fusion.logits(amm_out, resp.raw / glm.h_ref)[0]
+        # the fused map as inference computes it (the GLM's scale pyramid included)
+        resp = glm.respond(feat, scales=None if tcfg.fusion_pyramid else (1.0,))
+        logits = loc.fused_logits(amm, glm, amm_out, resp)
+        assert logits is not None
+        logits = logits[0]
         segs.append(lovasz_hinge(logits, torch.from_numpy(gt)))
         with torch.no_grad():
             pred = (logits > 0).numpy()
