@@ -421,6 +421,10 @@ class TrainConfig(_Section):
     rho: float = Field(1.0, description="L = L_seg + rho L_tck")
     hinge_threshold: float = Field(0.05, description="L_tck: label values below this are background (hinge)")
     grad_clip: float = Field(1.0, gt=0, description="gradient norm clip")
+    seg_level: Literal["pixel", "cell"] = Field(
+        "pixel", description="L_seg on the pixel grid (the cell map upsampled as inference does, against the "
+        "pixel mask) or on the feature cells (against the area-averaged mask >= 0.5)"
+    )
     fusion_pyramid: bool = Field(
         True, description="L_seg on the fused map with the GLM's scale pyramid, as inference computes it "
         "(false: the GLM at the query's scale only)"

@@ -327,6 +327,18 @@ def test_the_untrained_residual_model_is_the_weight_free_fusion_and_class_balanc
     assert torch.equal(got, want.expand_as(got))  # x exp(0) = x, exactly
 
 
+def test_pixel_logits_are_the_inference_upsampling_of_p() -> None:
+    from eagle_cli.model.fusion import upsample_cells_to_pixels
+    from eagle_cli.train.episode import pixel_logits
+
+    logits = torch.randn(7, 6, generator=torch.Generator().manual_seed(2), dtype=torch.float64) * 3
+    for stride, size in ((8, 56), (8, 50), (4, 30)):  # exact fit, map larger than the frame, smaller
+        got = torch.sigmoid(pixel_logits(logits, stride, size)).numpy()
+        want = upsample_cells_to_pixels(torch.sigmoid(logits).numpy(), stride, size)
+        assert got.shape == want.shape == (size, size)
+        np.testing.assert_allclose(got, want, atol=2e-5)  # cv2 computes in float32
+
+
 def test_a_format_1_checkpoint_still_loads_as_the_direct_form(tmp_path: Path) -> None:
     cfg = EagleConfig()
     direct = EagleWeights(cfg, residual=False)

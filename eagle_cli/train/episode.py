@@ -7,8 +7,9 @@ regularisations. Then, for each later frame j:
 
 - L_seg: the Lovasz hinge of the decoder's logits (`EagleLocalizer.fused_logits`: logit(p_wf) +
   D(A_sigma(F_j) + kappa(h_j / h_query)) in the residual form) against M_j on the feature grid (area-averaged
-  mask >= 0.5), the GLM map taken over the inference's scale pyramid (`train.fusion_pyramid`; else at the
-  query's scale);
+  mask >= 0.5; with `train.seg_level` = pixel, the default, on the pixel grid after the bilinear
+  upsampling inference uses, so that the loss sees the mask and box inference will cut), the GLM map taken
+  over the inference's scale pyramid (`train.fusion_pyramid`; else at the query's scale);
 - L_tck: DiMP's hinge loss of every GLM iterate's scores on frame j (its target window at the target's
   canonical scale; the whole frame at the query's scale when the target is absent) against the Gaussian
   label, averaged over the iterates;
@@ -25,6 +26,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from eagle_cli.config import TrainConfig
 from eagle_cli.model.api import QueryInput
@@ -75,6 +77,18 @@ def _query_of(seq: TrainSequence, ref: int) -> tuple[QueryInput, np.ndarray]:
     return q, mask
 
 
+def pixel_logits(logits: torch.Tensor, stride: int, size: int) -> torch.Tensor:
+    """(H, W) cell logits -> (size, size) logits of p upsampled to pixels as inference does it
+    (`fusion.upsample_cells_to_pixels`: bilinear, cell centres on pixel centres, zeros beyond the map),
+    so that logit > 0 is exactly the pixel mask at p > 0.5."""
+    p = torch.sigmoid(logits)[None, None]
+    up = F.interpolate(p, scale_factor=stride, mode="bilinear", align_corners=False)[0, 0]
+    out = p.new_zeros((size, size))
+    hh, ww = min(size, up.shape[0]), min(size, up.shape[1])
+    out[:hh, :ww] = up[:hh, :ww]
+    return torch.logit(out.clamp(1e-6, 1.0 - 1e-6))
+
+
 def gaussian_of(dist: torch.Tensor, sigma: float) -> torch.Tensor:
     return torch.exp(-(dist**2) / (2 * sigma**2))
 
@@ -108,9 +122,13 @@ def episode_loss(
         logits = loc.fused_logits(amm, glm, amm_out, resp)
         assert logits is not None
         logits = logits[0]
-        segs.append(lovasz_hinge(logits, torch.from_numpy(gt)))
+        if tcfg.seg_level == "pixel":
+            seg_logits, gt = pixel_logits(logits, stride, size), m >= 0.5
+        else:
+            seg_logits = logits
+        segs.append(lovasz_hinge(seg_logits, torch.from_numpy(gt)))
         with torch.no_grad():
-            pred = (logits > 0).numpy()
+            pred = (seg_logits > 0).numpy()
         if gt.any():
             ious.append(float((pred & gt).sum() / max(1, (pred | gt).sum())))
         else:
