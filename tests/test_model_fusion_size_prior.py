@@ -32,3 +32,15 @@ def test_window_cuts_the_mask_around_the_peak() -> None:
     # off (factor 0): the whole plateau
     out = mask_from_probability(prob, 0.5, 0.6, expected_wh=np.array([10.0, 20.0]))
     assert out.box.tolist() == [0.0, 0.0, 100.0, 100.0]
+
+
+def test_window_of_a_candidate_is_centred_on_its_own_peak() -> None:
+    # the same plateau with the global peak at (50, 30) and a candidate peak 0.9 at (row 20, col 80)
+    prob = np.full((100, 100), 0.6, np.float32)
+    prob[50, 30] = 1.0
+    prob[20, 80] = 0.9
+    out = mask_from_probability(
+        prob, 0.5, 0.6, expected_wh=np.array([10.0, 20.0]), window_factor=2.0, peak_yx=(20, 80)
+    )
+    # around the candidate's pixel centre (80.5, 20.5): cols 70..90, rows 0..40 (clipped at the top)
+    assert out.box.tolist() == [70.0, 0.0, 91.0, 41.0]

@@ -178,8 +178,9 @@ def mask_from_probability(
             # answering everywhere): scale s_conf down by the excess of the thresholded area
             spread_gate = min(1.0, spread_factor * exp_area / float(binary.sum()))
         if window_factor > 0:
-            # keep the mask inside a window of window_factor x the expected size around the peak
-            iy, ix = divmod(int(np.argmax(prob)), prob.shape[1])
+            # keep the mask inside a window of window_factor x the expected size around the peak (the
+            # candidate's own peak when given)
+            iy, ix = divmod(int(np.argmax(prob)), prob.shape[1]) if peak_yx is None else peak_yx
             hw, hh = 0.5 * window_factor * expected_wh[0], 0.5 * window_factor * expected_wh[1]
             x0, x1 = max(0, int(ix + 0.5 - hw)), int(np.ceil(ix + 0.5 + hw))
             y0, y1 = max(0, int(iy + 0.5 - hh)), int(np.ceil(iy + 0.5 + hh))
