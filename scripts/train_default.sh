@@ -5,7 +5,7 @@
 # Resumable: a rerun reuses the finished synth set and cache and continues an interrupted training run.
 set -euo pipefail
 DIR="${1:-data/train_default}"
-ITERATIONS="${ITERATIONS:-2500}"
+ITERATIONS="${ITERATIONS:-600}"
 SHARED="${EAGLE_SHARED:-../shared}"
 EAGLE=.venv/bin/eagle
 DATA="$DIR/synth_train"

@@ -1,0 +1,132 @@
+"""Trained models against the weight-free parts on the synth dev set (30 queries, seed 11), with what went
+wrong on the ground-truth frames each one missed: where training experiments are chosen (never on the
+42-query or held-out benchmarks).
+
+Each MODEL is NAME=OVERRIDE[,OVERRIDE...] (config overrides; NAME= alone is the default config). Rows:
+NAME.{tAP_25, stAP_25, recovery, success, gt_frame_hit50} and NAME.frames.{hit, big, small, shifted, away,
+none}: the share of GT frames whose per-frame box has IoU >= 0.5 (hit), contains >= 80 % of the GT box but
+is larger (big), lies >= 80 % inside it but is smaller (small), overlaps otherwise (shifted), misses it
+(away), or is absent (none). Usage:
+    python bench/bench_dev_models.py --keep DIR [--json F] weight_free= trained=fusion.checkpoint=run/model.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+BENCH = "dev_models"
+OUTCOMES = ("hit", "big", "small", "shifted", "away", "none")
+
+
+def frame_outcome(box: list[float] | None, gt: list[float]) -> str:
+    """One GT frame's per-frame box (xyxy or None) against its GT box (xyxy) -> an OUTCOMES name."""
+    if box is None or any(v is None for v in box):
+        return "none"
+    from bench_predict import box_iou_xyxy
+
+    ga = (gt[2] - gt[0]) * (gt[3] - gt[1])
+    pa = max(0.0, box[2] - box[0]) * max(0.0, box[3] - box[1])
+    iw = max(0.0, min(box[2], gt[2]) - max(box[0], gt[0]))
+    ih = max(0.0, min(box[3], gt[3]) - max(box[1], gt[1]))
+    inter = iw * ih
+    if box_iou_xyxy(box, gt) >= 0.5:
+        return "hit"
+    if inter == 0:
+        return "away"
+    if inter >= 0.8 * ga and pa > ga:
+        return "big"
+    if inter >= 0.8 * pa and pa < ga:
+        return "small"
+    return "shifted"
+
+
+def frame_outcomes(ann: Path, out: Path) -> dict[str, float]:
+    """Share (%) of each outcome over the GT frames in the queries' search windows (pooled)."""
+    from eagle_cli.model.runner import iter_query_specs, record_path
+
+    annotations = json.loads(ann.read_text())
+    paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
+    counts = dict.fromkeys(OUTCOMES, 0)
+    for video in annotations["videos"]:
+        for clip in video["clips"]:
+            for ai, a in enumerate(clip["annotations"]):
+                for qid, qs in a["query_sets"].items():
+                    key = f"{clip['clip_uid']}/{ai}_{qid}"
+                    if key not in paths:
+                        continue
+                    rec = json.loads(paths[key].read_text())
+                    boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
+                    for r in qs["response_track"]:
+                        if r["frame_number"] in boxes:
+                            gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
+                            counts[frame_outcome(boxes[r["frame_number"]], gt)] += 1
+    n = max(1, sum(counts.values()))
+    return {k: 100.0 * v / n for k, v in counts.items()}
+
+
+def run(keep: Path, models: list[tuple[str, list[str]]]) -> list[dict]:
+    import bench_predict as bp
+
+    from eagle_cli.config import EagleConfig
+    from eagle_cli.model.runner import predict_vq2d
+
+    keep.mkdir(parents=True, exist_ok=True)
+    ds = keep / "synth" if (keep / "synth" / "cache").is_dir() else bp.make_dataset(keep, False, "synth_dev")
+    ann = ds / "vq_val.json"
+    rows: list[dict] = []
+    for name, overrides in models:
+        cfg = EagleConfig().with_overrides(overrides)
+        out = keep / "pred" / f"{name}.json"
+        predict_vq2d(ann, ds / "cache", out, cfg, overwrite=True, show_progress=False)
+        rows += rows_of(name, overrides, ann, out)
+        mine = [r for r in rows if r["variant"] == name]
+        print(name, {r["metric"].split(".", 1)[1]: round(r["value"], 3) for r in mine})
+    return rows
+
+
+def rows_of(name: str, overrides: list[str], ann: Path, out: Path) -> list[dict]:
+    """The rows of one finished prediction `out` (with its records) on the annotations `ann`."""
+    import bench_predict as bp
+
+    from eval.vq2d import evaluate_vq2d
+
+    m = evaluate_vq2d(json.loads(ann.read_text()), json.loads(out.read_text())).metrics
+    base = {"bench": BENCH, "variant": name, "overrides": overrides}
+    rows = [{**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": u} for k, u in bp.METRICS.items()]
+    hit = 100 * bp.frame_hit_rate(ann, out)
+    rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": hit, "unit": "%"})
+    for k, v in frame_outcomes(ann, out).items():
+        rows.append({**base, "metric": f"{name}.frames.{k}", "value": v, "unit": "%"})
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--keep", required=True, type=Path, help="work folder (its synth dev set is reused)")
+    ap.add_argument("--json", type=Path, default=None, help="write the rows here (merged by variant)")
+    ap.add_argument("models", nargs="+", help="NAME=OVERRIDE[,OVERRIDE...]")
+    a = ap.parse_args()
+    models = []
+    for spec in a.models:
+        name, _, ov = spec.partition("=")
+        models.append((name, [o for o in ov.split(",") if o]))
+    rows = run(a.keep, models)
+    if a.json is not None:
+        from eagle_cli.utils.io import atomic_write_json
+
+        old = json.loads(a.json.read_text())["rows"] if a.json.is_file() else []
+        names = {n for n, _ in models}
+        rows = [r for r in old if r["variant"] not in names] + rows
+        atomic_write_json(a.json, {"bench": BENCH, "dataset": "synth_dev", "rows": rows}, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
