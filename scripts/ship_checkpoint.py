@@ -1,9 +1,10 @@
 """Copy a finished `eagle train` run's model into the package as the default model, with its summary.
 
-    python scripts/ship_checkpoint.py RUN_DIR [--seconds S]
+    python scripts/ship_checkpoint.py RUN_DIR [--seconds S] [--rerun RUN_DIR2]
 
 Writes eagle_cli/model/weights/eagle_default.pt (the run's model.pt) and eagle_default.json: the run's
-summary.json plus the wall time of the whole make target and the machine it ran on.
+summary.json plus the wall time of the whole make target and the machine it ran on. With --rerun, a second
+run of the same training: how many of the model's tensors it reproduced exactly (the rerun tolerance).
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ def write_results(info: dict) -> None:
         "final_loss": (info["final_mean_of_last_100"]["loss"], ""),
         "checkpoint_bytes": (info["bytes"], "B"),
     }
+    if "rerun" in info:
+        values["rerun_tensors"] = (info["rerun"]["tensors"], "")
+        values["rerun_identical_tensors"] = (info["rerun"]["identical"], "")
     rows = [
         {"bench": "train_default", "metric": k, "value": float(v), "unit": u} for k, (v, u) in values.items()
     ]
@@ -51,6 +55,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("run", type=Path)
     ap.add_argument("--seconds", type=float, default=None, help="wall time of the whole training target")
+    ap.add_argument("--rerun", type=Path, default=None, help="a second run of the same training, compared")
     a = ap.parse_args()
     model, summary = a.run / "model.pt", a.run / "summary.json"
     if not model.is_file() or not summary.is_file():
@@ -66,6 +71,13 @@ def main() -> int:
     info["bytes"] = DEFAULT_CHECKPOINT.stat().st_size
     if a.seconds is not None:
         info["make_target_seconds"] = round(a.seconds, 1)
+    if a.rerun is not None:
+        import torch
+
+        mine = read_checkpoint(model)["state_dict"]
+        other = read_checkpoint(a.rerun / "model.pt")["state_dict"]
+        same = sum(k in other and torch.equal(v, other[k]) for k, v in mine.items())
+        info["rerun"] = {"run": str(a.rerun), "tensors": len(mine), "identical": int(same)}
     info["machine"] = {
         "cpus": os.cpu_count(),
         "platform": platform.platform(),
