@@ -102,6 +102,13 @@ def _rows(flat: list, counts: list[int], n_cols: int, strict: bool) -> tuple[np.
     return vals, np.repeat(np.arange(len(counts), dtype=np.float64), counts)
 
 
+def _number_text(v: object) -> str:
+    """A JSON number for a message: huge integers by their size, not their thousand digits."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**20:
+        return f"an integer of {len(str(abs(v)))} digits"
+    return repr(v)
+
+
 def _gt_rows(
     queries: list[Query], gt_file: str, probs: list[Problem], strict: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -145,7 +152,18 @@ def _gt_rows(
             continue
         if strict:
             crop_vals.extend(_GT_BOX(c))
-        vc[qr.index] = (c["x"], c["y"], c["x"] + c["width"], c["y"] + c["height"])
+        try:
+            vc[qr.index] = (c["x"], c["y"], c["x"] + c["width"], c["y"] + c["height"])
+        except OverflowError:  # integers beyond a double's range: no box the scorer can measure
+            vc[qr.index] = 0.0  # numpy may have filled the row in part
+            probs.append(
+                Problem(
+                    gt_file,
+                    f"{qr.gt_path}.visual_crop",
+                    "coordinates within the range of a double (|x|, |x + width| < 1.8e308)",
+                    ", ".join(f"{k}={_number_text(c[k])}" for k in ("x", "y", "width", "height")),
+                )
+            )
     if strict:
         _rows(crop_vals, [], 5, strict)  # type check only
     vc_area = np.abs(vc[:, 2] - vc[:, 0]) * np.abs(vc[:, 3] - vc[:, 1])

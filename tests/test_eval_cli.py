@@ -162,6 +162,17 @@ def test_zero_area_zero_over_zero_is_an_error(tmp_path, capsys):
     assert "0/0" in err and "ZeroDivisionError" in err and "videos[0]" in err
 
 
+def test_a_visual_crop_beyond_a_double_is_an_error_not_a_traceback(tmp_path, capsys):
+    gt, pred = small_case()
+    crop = gt["videos"][1]["clips"][0]["annotations"][0]["query_sets"]["1"]["visual_crop"]
+    crop["x"] = crop["width"] = 10**308  # x + width = 2e308 > the largest double
+    g, p = pair(tmp_path, gt, pred)
+    for extra in ([], ["--per-query", str(tmp_path / "pq.csv")]):  # numpy-free path / numpy paths
+        err = run_err(["evaluate", "vq2d", "--gt", str(g), "--pred", str(p), *extra], capsys)
+        assert "videos[1]" in err and "visual_crop" in err and "range of a double" in err
+        assert "an integer of 309 digits" in err
+
+
 def test_version_and_challenge_mismatch(tmp_path, capsys):
     gt, pred = small_case()
     pred["version"], pred["challenge"] = "1.0", "ego4d_vq3d_challenge"
