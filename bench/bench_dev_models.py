@@ -49,24 +49,11 @@ def frame_outcome(box: list[float] | None, gt: list[float]) -> str:
 
 def frame_outcomes(ann: Path, out: Path) -> dict[str, float]:
     """Share (%) of each outcome over the GT frames in the queries' search windows (pooled)."""
-    from eagle_cli.model.runner import iter_query_specs, record_path
+    from bench_predict import gt_frame_boxes
 
-    annotations = json.loads(ann.read_text())
-    paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
     counts = dict.fromkeys(OUTCOMES, 0)
-    for video in annotations["videos"]:
-        for clip in video["clips"]:
-            for ai, a in enumerate(clip["annotations"]):
-                for qid, qs in a["query_sets"].items():
-                    key = f"{clip['clip_uid']}/{ai}_{qid}"
-                    if key not in paths:
-                        continue
-                    rec = json.loads(paths[key].read_text())
-                    boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
-                    for r in qs["response_track"]:
-                        if r["frame_number"] in boxes:
-                            gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
-                            counts[frame_outcome(boxes[r["frame_number"]], gt)] += 1
+    for _, box, gt in gt_frame_boxes(ann, out):
+        counts[frame_outcome(box, gt)] += 1
     n = max(1, sum(counts.values()))
     return {k: 100.0 * v / n for k, v in counts.items()}
 

@@ -18,6 +18,7 @@ import shutil
 import sys
 import tempfile
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -124,14 +125,13 @@ def box_iou_xyxy(a: list[float], b: list[float]) -> float:
     return iw * ih / union if union > 0 else 0.0
 
 
-def query_frame_hits(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, tuple[int, int]]:
-    """Per query (QuerySpec.key): (GT response-track frames in its search window whose per-frame box in
-    the records of `out` has IoU >= threshold with the GT box, GT frames in its search window)."""
+def gt_frame_boxes(ann: Path, out: Path) -> Iterator[tuple[str, list[float] | None, list[float]]]:
+    """Per GT response-track frame in a query's search window: (QuerySpec.key, the per-frame box in the
+    records of `out` (xyxy, or None), the GT box (xyxy))."""
     from eagle_cli.model.runner import iter_query_specs, record_path
 
     annotations = json.loads(ann.read_text())
     paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
-    counts: dict[str, tuple[int, int]] = {}
     for video in annotations["videos"]:
         for clip in video["clips"]:
             for ai, a in enumerate(clip["annotations"]):
@@ -141,15 +141,20 @@ def query_frame_hits(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, 
                         continue
                     rec = json.loads(paths[key].read_text())
                     boxes = dict(zip(rec["frames"], rec["boxes"], strict=True))
-                    hits = total = 0
                     for r in qs["response_track"]:
-                        if r["frame_number"] not in boxes:
-                            continue  # at or after the query frame: never searched
-                        total += 1
-                        box = boxes[r["frame_number"]]
-                        gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
-                        hits += box is not None and box_iou_xyxy(box, gt) >= threshold
-                    counts[key] = (hits, total)
+                        if r["frame_number"] in boxes:  # else at or after the query frame: never searched
+                            gt = [r["x"], r["y"], r["x"] + r["width"], r["y"] + r["height"]]
+                            yield key, boxes[r["frame_number"]], gt
+
+
+def query_frame_hits(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, tuple[int, int]]:
+    """Per query (QuerySpec.key) with GT frames in its search window: (GT response-track frames in its
+    search window whose per-frame box in the records of `out` has IoU >= threshold with the GT box, GT
+    frames in its search window)."""
+    counts: dict[str, tuple[int, int]] = {}
+    for key, box, gt in gt_frame_boxes(ann, out):
+        hits, total = counts.get(key, (0, 0))
+        counts[key] = (hits + (box is not None and box_iou_xyxy(box, gt) >= threshold), total + 1)
     return counts
 
 
