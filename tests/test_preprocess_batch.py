@@ -243,5 +243,59 @@ def test_pool_workers_get_one_blas_thread_and_their_share_of_opencv(
     finally:
         pool.terminate()
         pool.join()
-    assert (status, blas, cv_threads) == ("done", user_blas or "1", 1)
+    assert (status, blas, cv_threads) == ("written", user_blas or "1", 1)  # the driver commits it
     assert os.environ.get("OPENBLAS_NUM_THREADS") == user_blas  # the driver's own environment
+
+
+def _one_job(tmp: Path, videos: Path, name: str = "good.mp4"):  # noqa: ANN202 - a ClipJob
+    from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
+
+    make_set(tmp, videos, {"a": name})
+    return clip_jobs_from_annotations(json.loads((tmp / "vq.json").read_text()), "vq.json")[0]
+
+
+def test_written_then_committed_equals_a_committed_clip(tmp_path: Path, videos: Path) -> None:
+    """A clip left `written` by a worker holds nothing usable until it is committed, and once committed
+    its folder is byte for byte the folder the in-process path writes (the fingerprint included)."""
+    from eagle_cli.config import PreprocessConfig
+    from eagle_cli.preprocess.clip import commit_written, process_clip
+
+    job = _one_job(tmp_path, videos)
+    video, cfg = tmp_path / "clips" / "a.mp4", PreprocessConfig()
+    direct = process_clip(job, video, tmp_path / "direct", cfg)
+    res = process_clip(job, video, tmp_path / "deferred", cfg, commit=False)
+    assert (direct.status, res.status) == ("done", "written")
+    assert not (tmp_path / "deferred" / "a").exists()  # not in place before the commit
+    partial = Path(res.extra["partial_dir"])
+    assert partial.is_dir() and partial.parent == tmp_path / "deferred"
+    res = commit_written(res, tmp_path / "deferred")
+    assert res.status == "done" and "partial_dir" not in res.extra and not partial.exists()
+    for f in sorted((tmp_path / "direct" / "a").rglob("*")):
+        if f.is_file() and f.name != "meta.json":
+            assert (
+                f.read_bytes()
+                == (tmp_path / "deferred" / "a" / f.relative_to(tmp_path / "direct" / "a")).read_bytes()
+            )
+    with ClipCache.open(tmp_path / "direct", "a") as c1, ClipCache.open(tmp_path / "deferred", "a") as c2:
+        assert c1.fingerprint == c2.fingerprint and not c2.verify()
+
+
+def test_a_commit_that_fails_drops_the_clip_and_the_stale_one_it_replaces(
+    tmp_path: Path, videos: Path
+) -> None:
+    """The disk failing between writing and syncing: the clip is `failed`, its partial folder is gone,
+    and so is the outdated clip it was rebuilding (never left to be used)."""
+    from eagle_cli.config import PreprocessConfig
+    from eagle_cli.preprocess.clip import commit_written, process_clip
+
+    job = _one_job(tmp_path, videos)
+    video, cfg, cache = tmp_path / "clips" / "a.mp4", PreprocessConfig(), tmp_path / "cache"
+    assert process_clip(job, video, cache, cfg).status == "done"
+    shutil.copy(videos / "other.mp4", video)  # the source changed: the cached clip is stale
+    res = process_clip(job, video, cache, cfg, commit=False)
+    assert res.status == "written" and res.extra["replaces_stale"] and (cache / "a").is_dir()
+    partial = Path(res.extra["partial_dir"])
+    (partial / "frames.bin").unlink()  # what a vanished file system looks like to the commit
+    res = commit_written(res, cache)
+    assert res.status == "failed" and "frames.bin" in res.message
+    assert not partial.exists() and not (cache / "a").exists()

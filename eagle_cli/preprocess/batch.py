@@ -13,8 +13,10 @@ import math
 import multiprocessing as mp
 import os
 import queue
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,13 @@ from rich.text import Text
 from eagle_cli.config import PreprocessConfig
 from eagle_cli.errors import InputError
 from eagle_cli.preprocess.cache import leftover_dirs
-from eagle_cli.preprocess.clip import ClipResult, limit_opencv_threads, process_clip, remove_stale_partials
+from eagle_cli.preprocess.clip import (
+    ClipResult,
+    commit_written,
+    limit_opencv_threads,
+    process_clip,
+    remove_stale_partials,
+)
 from eagle_cli.preprocess.jobs import ClipJob, clip_jobs_from_annotations, find_clip_video
 from eagle_cli.preprocess.worker import init_worker, run_task, warm_up
 from eagle_cli.utils.io import atomic_write_json, read_json
@@ -264,34 +272,67 @@ def _start_pool(workers: int) -> tuple[Any, Any]:
 
 def _run_pool(tasks: list[tuple], started: tuple[Any, Any], done: Callable, advance: Callable[[int], None],
               summary: BatchSummary, out: Path) -> None:
+    """Clips on the pool; the driver waits for events (frames reported, clips finished), not on a timer.
+    Workers hand back `written` clips, and one driver thread commits them (fsync + rename): the fsyncs
+    wait on the disk there, not in a worker whose CPU would idle meanwhile."""
     pool, q = started
-    pending = [(t[0], pool.apply_async(run_task, (t,))) for t in tasks]
+    events: queue.Queue = queue.Queue()  # ("frames", n) | ("clip", job, result) | ("error", job, exc)
+    committer = ThreadPoolExecutor(1, thread_name_prefix="eagle-commit")
+
+    def forward_progress() -> None:
+        while (n := q.get()) is not None:
+            events.put(("frames", n))
+
+    def committed(job: ClipJob, res: ClipResult) -> None:
+        events.put(("clip", job, commit_written(res, out)))
+
+    def finished(job: ClipJob, res: ClipResult) -> None:  # the pool's result thread
+        if res.status == "written":
+            committer.submit(committed, job, res)
+        else:
+            events.put(("clip", job, res))
+
+    forwarder = threading.Thread(target=forward_progress, name="eagle-progress", daemon=True)
+    forwarder.start()
+    remaining = {t[0].clip_uid: t[0] for t in tasks}
     try:
-        while pending:
+        for t in tasks:
+            pool.apply_async(run_task, (t,), callback=lambda r, j=t[0]: finished(j, r),
+                             error_callback=lambda e, j=t[0]: events.put(("error", j, e)))
+        while remaining:
             try:
-                while True:
-                    advance(q.get(timeout=0.05))
+                ev = events.get(timeout=0.5)  # a timeout keeps Ctrl-C responsive
             except queue.Empty:
-                pass
-            still = []
-            for job, ar in pending:
-                if ar.ready():
-                    if done(ar.get(), job):
-                        summary.stopped_early = True
-                        pool.terminate()
-                        pool.join()
-                        _cleanup(out, [j for j, _ in pending])
-                        return
-                else:
-                    still.append((job, ar))
-            pending = still
+                continue
+            if ev[0] == "frames":
+                advance(ev[1])
+                continue
+            if ev[0] == "error":  # clip errors come back as results: this is a bug or a lost worker
+                _stop(pool, committer, out, list(remaining.values()))
+                raise ev[2]
+            job, res = ev[1], ev[2]
+            remaining.pop(job.clip_uid, None)
+            if done(res, job):
+                summary.stopped_early = True
+                _stop(pool, committer, out, list(remaining.values()))
+                return
         pool.close()
         pool.join()
     except KeyboardInterrupt:
         summary.interrupted = True
-        pool.terminate()
-        pool.join()
-        _cleanup(out, [j for j, _ in pending])
+        _stop(pool, committer, out, list(remaining.values()))
+    finally:
+        committer.shutdown(wait=True)
+        q.put(None)
+        forwarder.join(timeout=5)
+
+
+def _stop(pool: Any, committer: ThreadPoolExecutor, out: Path, unfinished: list[ClipJob]) -> None:
+    """Stop the workers; clips already written are committed (they are complete), the rest removed."""
+    pool.terminate()
+    pool.join()
+    committer.shutdown(wait=True)
+    _cleanup(out, unfinished)
 
 
 def _cleanup(out: Path, jobs: list[ClipJob]) -> None:

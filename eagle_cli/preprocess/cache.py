@@ -381,11 +381,15 @@ class ClipCacheWriter:
         self.bytes_written += len(buf)
         return rel
 
-    def finish(self, meta: dict[str, Any]) -> Path:
-        """Write index + meta.json, fsync, and atomically move the folder to CACHE/<clip_uid>/."""
+    def finish(self, meta: dict[str, Any], commit: bool = True) -> Path:
+        """Write index + meta.json; with `commit`, fsync and atomically move the folder to
+        CACHE/<clip_uid>/ (returns it). Without, the partial folder is complete but neither synced nor
+        renamed (returns the partial folder): the caller hands it to `commit_clip_dir`, which may run in
+        another process, so that a worker can start its next clip while the disk catches up."""
         assert self._fh is not None
         self._fh.flush()
-        os.fsync(self._fh.fileno())
+        if commit:
+            os.fsync(self._fh.fileno())
         self._fh.close()
         self._fh = None
         index = np.asarray(self._offsets, dtype=np.int64)
@@ -409,21 +413,13 @@ class ClipCacheWriter:
         text = (json.dumps(meta, indent=1, allow_nan=True) + "\n").encode("utf-8")
         with open(self.tmp / META, "wb") as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if commit:
+                fh.flush()
+                os.fsync(fh.fileno())
         self.bytes_written += self._offsets[-1] + (self.tmp / INDEX).stat().st_size + len(text)
-        final = self.cache_dir / self.clip_uid
-        if final.exists() or final.is_symlink():  # redo of a changed or damaged clip: swap, drop the old
-            old = self.cache_dir / f".{self.clip_uid}.old-{os.getpid()}"
-            os.replace(final, old)
-            os.replace(self.tmp, final)
-            if old.is_dir() and not old.is_symlink():
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                old.unlink()
-        else:
-            os.replace(self.tmp, final)
-        return final
+        if not commit:
+            return self.tmp
+        return _move_into_place(self.tmp, self.cache_dir, self.clip_uid)
 
     def abort(self) -> None:
         """Drop the partial folder (after an error in this clip)."""
@@ -431,3 +427,29 @@ class ClipCacheWriter:
             self._fh.close()
             self._fh = None
         shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _move_into_place(tmp: Path, cache_dir: Path, clip_uid: str) -> Path:
+    final = cache_dir / clip_uid
+    if final.exists() or final.is_symlink():  # redo of a changed or damaged clip: swap, drop the old
+        old = cache_dir / f".{clip_uid}.old-{os.getpid()}"
+        os.replace(final, old)
+        os.replace(tmp, final)
+        if old.is_dir() and not old.is_symlink():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink()
+    else:
+        os.replace(tmp, final)
+    return final
+
+
+def commit_clip_dir(tmp: str | os.PathLike[str], cache_dir: str | os.PathLike[str], clip_uid: str) -> Path:
+    """Make a partial folder written by `ClipCacheWriter.finish(commit=False)` durable (fsync of
+    frames.bin and meta.json, as `finish` does) and move it atomically to CACHE/<clip_uid>/. Any
+    process may do this: fsync flushes the file, whoever wrote it."""
+    tmp = Path(tmp)
+    for name in (FRAMES, META):
+        with open(tmp / name, "rb") as fh:
+            os.fsync(fh.fileno())
+    return _move_into_place(tmp, Path(cache_dir), clip_uid)

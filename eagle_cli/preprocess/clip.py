@@ -140,8 +140,13 @@ def process_clip(
     threads: int = 1,
     time_offset_s: float = 0.0,
     progress: Callable[[int], None] | None = None,
+    commit: bool = True,
 ) -> ClipResult:
-    """Preprocess one clip; errors of this clip come back as a `failed` result, never raised."""
+    """Preprocess one clip; errors of this clip come back as a `failed` result, never raised.
+
+    `commit=False` leaves the complete clip in its partial folder, unsynced: the result's status is
+    `written`, with the folder in `extra["partial_dir"]`; `commit_written` finishes it (the process
+    pool's driver does, while this worker goes on with its next clip)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     res = ClipResult(job.clip_uid, "failed")
     try:
@@ -160,12 +165,15 @@ def process_clip(
             res.status, res.message, res.frames = "skipped", "cached, source hash matches", n
             return res
         try:
-            _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress)
+            _write_clip(job, video, cache_dir, cfg, threads, time_offset_s, src_hash, params, res, progress,
+                        commit)
         except BaseException:
             if why:  # the cached clip no longer matches its video or settings: never leave it to be used
                 _drop(cache_dir / job.clip_uid)
             raise
-        res.status = "done"
+        res.status = "done" if commit else "written"
+        if not commit and why:
+            res.extra["replaces_stale"] = True
         if why:
             res.message = f"rebuilt ({why})"
     except ClipError as exc:
@@ -189,6 +197,7 @@ def _write_clip(
     params: dict[str, Any],
     res: ClipResult,
     progress: Callable[[int], None] | None,
+    commit: bool = True,
 ) -> None:
     container = open_video(video)
     writer: cache_mod.ClipCacheWriter | None = None
@@ -286,16 +295,38 @@ def _write_clip(
             "created_unix": time.time(),
         }
         container.close()
-        writer.finish(meta)
+        where = writer.finish(meta, commit=commit)
         res.frames, res.mapping = n, mapping.method
         res.bytes = writer.bytes_written
         res.extra = {"num_flagged": int(flags.sum()), "max_abs_time_error_s": mapping.max_abs_time_error_s}
+        if not commit:
+            res.extra["partial_dir"] = str(where)
     except BaseException:
         if writer is not None:
             writer.abort()
         raise
     finally:
         container.close()
+
+
+def commit_written(res: ClipResult, cache_dir: Path) -> ClipResult:
+    """Finish a `written` result of `process_clip(commit=False)`: sync and rename its folder (status
+    `done`), or on a disk error drop it, and the stale clip it was to replace (status `failed`)."""
+    if res.status != "written":
+        return res
+    tmp = Path(res.extra.pop("partial_dir"))
+    stale = res.extra.pop("replaces_stale", False)
+    t0 = time.perf_counter()
+    try:
+        cache_mod.commit_clip_dir(tmp, cache_dir, res.clip_uid)
+        res.status = "done"
+    except OSError as exc:  # e.g. the disk filled up or went away between writing and syncing
+        res.status, res.message = "failed", f"{type(exc).__name__}: {exc}"
+        _drop(tmp)
+        if stale:
+            _drop(Path(cache_dir) / res.clip_uid)
+    res.seconds += time.perf_counter() - t0
+    return res
 
 
 def _drop(p: Path) -> None:

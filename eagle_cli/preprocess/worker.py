@@ -21,7 +21,9 @@ def init_worker(q: Any) -> None:
 
 
 def run_task(args: tuple) -> ClipResult:
-    """One clip: args = (job, video, cache_dir, cfg fields as a dict, decoder threads, time offset)."""
+    """One clip: args = (job, video, cache_dir, cfg fields as a dict, decoder threads, time offset).
+    The clip comes back `written`, not yet synced: the driver commits it (`clip.commit_written`) while
+    this worker decodes its next clip, instead of the worker's CPU idling through the fsyncs."""
     job, video, cache_dir, cfg_dict, threads, offset = args
     q = _progress_queue
 
@@ -30,7 +32,8 @@ def run_task(args: tuple) -> ClipResult:
             q.put(n)
 
     limit_opencv_threads(threads)
-    return process_clip(job, video, cache_dir, SimpleNamespace(**cfg_dict), threads, offset, report)
+    return process_clip(job, video, cache_dir, SimpleNamespace(**cfg_dict), threads, offset, report,
+                        commit=False)
 
 
 def warm_up() -> None:
