@@ -425,6 +425,11 @@ class TrainConfig(_Section):
         "pixel", description="L_seg on the pixel grid (the cell map upsampled as inference does, against the "
         "pixel mask) or on the feature cells (against the area-averaged mask >= 0.5)"
     )
+    box_weight: float = Field(
+        1.0, ge=0, description="L_seg += box_weight x (Lovasz hinge of the pixel logits' column maxima "
+        "against the box's columns + the same over rows): the 1-D IoUs of the mask's extent with the box, "
+        "which is what the predicted box is cut from (pixel level only)"
+    )
     fusion_pyramid: bool = Field(
         True, description="L_seg on the fused map with the GLM's scale pyramid, as inference computes it "
         "(false: the GLM at the query's scale only)"

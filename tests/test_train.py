@@ -79,6 +79,24 @@ def test_lovasz_hinge_hand_worked() -> None:
     assert float(lovasz_hinge(torch.zeros(5), torch.tensor([1, 0, 1, 0, 0]))) == pytest.approx(1.0)
 
 
+def test_box_extent_loss_hand_worked() -> None:
+    """A 6x8 frame, the target box rows 1..2 x columns 2..4. Logits +2 on the box and -2 elsewhere meet
+    every margin: loss 0. One stray pixel at logit 0.5 in row 2, column 6 adds one false column (error
+    1 + 0.5) and no false row: the columns' Lovasz hinge is 1.5 x J({col 6}) = 1.5 x 1 / (3 + 1)."""
+    from eagle_cli.train.episode import box_extent_loss
+
+    mask = torch.zeros(6, 8, dtype=torch.bool)
+    mask[1:3, 2:5] = True
+    logits = torch.where(mask, 2.0, -2.0)
+    assert float(box_extent_loss(logits, mask)) == 0.0
+    logits[2, 6] = 0.5
+    logits.requires_grad_(True)
+    loss = box_extent_loss(logits, mask)
+    assert float(loss) == pytest.approx(1.5 / 4, abs=1e-7)
+    loss.backward()
+    assert logits.grad is not None and float(logits.grad[2, 6]) > 0  # pushes the stray pixel down
+
+
 def test_hinge_tracking_loss_hand_worked() -> None:
     scores = torch.tensor([[0.5, -0.3], [0.2, 0.9]])
     label = torch.tensor([[0.0, 0.0], [0.01, 1.0]])

@@ -89,6 +89,16 @@ def pixel_logits(logits: torch.Tensor, stride: int, size: int) -> torch.Tensor:
     return torch.logit(out.clamp(1e-6, 1.0 - 1e-6))
 
 
+def box_extent_loss(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(S, S) pixel logits, (S, S) bool mask -> 0-d: the Lovasz hinge of the column maxima against the
+    mask's columns plus that of the row maxima against its rows. A column holds a predicted pixel
+    exactly when its maximum logit is > 0, so the two terms are the 1-D IoUs of the predicted mask's
+    extent with the target box's (x and y), the extent the inference box is cut from."""
+    return lovasz_hinge(logits.max(dim=0).values, mask.any(dim=0)) + lovasz_hinge(
+        logits.max(dim=1).values, mask.any(dim=1)
+    )
+
+
 def gaussian_of(dist: torch.Tensor, sigma: float) -> torch.Tensor:
     return torch.exp(-(dist**2) / (2 * sigma**2))
 
@@ -126,7 +136,11 @@ def episode_loss(
             seg_logits, gt = pixel_logits(logits, stride, size), m >= 0.5
         else:
             seg_logits = logits
-        segs.append(lovasz_hinge(seg_logits, torch.from_numpy(gt)))
+        gt_t = torch.from_numpy(gt)
+        seg = lovasz_hinge(seg_logits, gt_t)
+        if tcfg.box_weight > 0 and tcfg.seg_level == "pixel":
+            seg = seg + tcfg.box_weight * box_extent_loss(seg_logits, gt_t)
+        segs.append(seg)
         with torch.no_grad():
             pred = (seg_logits > 0).numpy()
         if gt.any():
