@@ -92,7 +92,7 @@ def test_box_extent_loss_hand_worked() -> None:
     logits[2, 6] = 0.5
     logits.requires_grad_(True)
     loss = box_extent_loss(logits, mask)
-    assert float(loss) == pytest.approx(1.5 / 4, abs=1e-7)
+    assert float(loss.detach()) == pytest.approx(1.5 / 4, abs=1e-7)
     loss.backward()
     assert logits.grad is not None and float(logits.grad[2, 6]) > 0  # pushes the stray pixel down
 
