@@ -237,18 +237,19 @@ class EagleLocalizer:
             return v, v
         return float(np.sqrt(max(out.s_conf, 0.0) * v)), v
 
+    def _weight_free_p(self, amm: AppearanceModel, amm_out: torch.Tensor, resp: GLMResponse) -> torch.Tensor:
+        """p_wf (B, H, W): the weight-free fusion of the AMM foreground and the calibrated GLM map."""
+        fc = self.cfg.fusion
+        a = amm.foreground(amm_out)
+        return weight_free_fusion(a, resp.score, resp.size_cells, fc.mode, fc.glm_weight)
+
     def fused_logits(
         self, amm: AppearanceModel, glm: LocalisationModel, amm_out: torch.Tensor, resp: GLMResponse
     ) -> torch.Tensor | None:
         """The learned decoder's logits (B, H, W) on the cell grid, or None for the weight-free fusion."""
         if self.learned_fusion is None:
             return None
-        fc = self.cfg.fusion
-        base = None
-        if self.learned_fusion.residual:
-            base = weight_free_fusion(
-                amm.foreground(amm_out), resp.score, resp.size_cells, fc.mode, fc.glm_weight
-            )
+        base = self._weight_free_p(amm, amm_out, resp) if self.learned_fusion.residual else None
         return self.learned_fusion.logits(amm_out, resp.raw / glm.h_ref, base)
 
     def fused_probability(
@@ -256,11 +257,7 @@ class EagleLocalizer:
     ) -> torch.Tensor:
         """p (B, H, W) in [0, 1] on the cell grid: the learned decoder's, or the weight-free fusion."""
         logits = self.fused_logits(amm, glm, amm_out, resp)
-        if logits is not None:
-            return torch.sigmoid(logits)
-        fc = self.cfg.fusion
-        a = amm.foreground(amm_out)
-        return weight_free_fusion(a, resp.score, resp.size_cells, fc.mode, fc.glm_weight)
+        return torch.sigmoid(logits) if logits is not None else self._weight_free_p(amm, amm_out, resp)
 
     # -- track one frame ---------------------------------------------------------------------
     @torch.no_grad()

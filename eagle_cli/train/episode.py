@@ -124,8 +124,6 @@ def episode_loss(
     for seq, j in episode.later:
         feat = normalise_features(features(seq, j), st.feat_scale, st.feat_mean, st.feat_std)
         m = seq.mask(j) if seq is episode.sequence else np.zeros((size, size), np.float32)
-        h, w = feat.shape[-2:]
-        gt = cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) >= 0.5
         amm_out = amm.apply(feat)
         # the fused map as inference computes it (the GLM's scale pyramid included)
         resp = glm.respond(feat, scales=None if tcfg.fusion_pyramid else (1.0,))
@@ -134,8 +132,9 @@ def episode_loss(
         logits = logits[0]
         if tcfg.seg_level == "pixel":
             seg_logits, gt = pixel_logits(logits, stride, size), m >= 0.5
-        else:
-            seg_logits = logits
+        else:  # the feature cells, against the area-averaged mask
+            h, w = feat.shape[-2:]
+            seg_logits, gt = logits, cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) >= 0.5
         gt_t = torch.from_numpy(gt)
         seg = lovasz_hinge(seg_logits, gt_t)
         if tcfg.box_weight > 0 and tcfg.seg_level == "pixel":
