@@ -17,14 +17,28 @@ def test_single_pixel_impulse() -> None:
     n, a = 32, 200
     img = np.zeros((n, n), np.uint8)
     img[10, 17] = a
-    assert laplacian_variance(img) == pytest.approx(20 * a**2 / n**2, rel=1e-12)
+    assert laplacian_variance(img) == 20 * a**2 / n**2  # 781.25, exact in binary
 
 
 def test_one_pixel_checkerboard() -> None:
     # 0/255 checkerboard: every pixel's 4 neighbours have the other value (also at the border under
     # reflect-101), so the Laplacian is +-4*255 = +-1020 with equal counts: var = 1020^2
     img = ((np.indices((24, 40)).sum(0) % 2) * 255).astype(np.uint8)
-    assert laplacian_variance(img) == pytest.approx(1020.0**2, rel=1e-12)
+    assert laplacian_variance(img) == 1020.0**2
+
+
+def test_random_image_is_the_exact_variance_correctly_rounded() -> None:
+    # brute force in exact arithmetic: the Laplacian from a reflect-101 padded int64 copy, its
+    # population variance as a Fraction, rounded once to float
+    from fractions import Fraction
+
+    img = np.random.default_rng(5).integers(0, 256, (37, 53), dtype=np.uint8)
+    p = np.pad(img.astype(np.int64), 1, mode="reflect")  # numpy's "reflect" is OpenCV's reflect-101
+    lap = p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:] - 4 * p[1:-1, 1:-1]
+    n = lap.size
+    mean = Fraction(int(lap.sum()), n)
+    var = sum((Fraction(int(v)) - mean) ** 2 for v in lap.ravel()) / n
+    assert laplacian_variance(img) == float(var)
 
 
 def test_constant_image_scores_zero() -> None:

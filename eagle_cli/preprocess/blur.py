@@ -17,17 +17,21 @@ import numpy as np
 
 
 def laplacian_variance(grey: np.ndarray) -> float:
-    """(H, W) uint8 grey image -> variance of its 4-neighbour Laplacian (float64).
+    """(H, W) uint8 grey image -> population variance of its 4-neighbour Laplacian (float64).
 
-    For uint8 input the ksize=1 Laplacian is an integer in [-1020, 1020], so the int16 output
-    is exact; mean and variance are accumulated in float64 by cv2.meanStdDev (same value as
-    cv2.Laplacian(grey, cv2.CV_64F, ksize=1).var(), about 3x faster).
+    For uint8 input the ksize=1 Laplacian is an integer in [-1020, 1020], so the int16 output is
+    exact, and so are its sum and sum of squares (integers below 2^53 up to 8192 x 8192 pixels, held
+    exactly by cv2's float64 accumulators). The variance (n * sum_sq - sum^2) / n^2 is then computed in
+    Python integers and rounded once: the exact variance, correctly rounded, and about 3x faster than
+    cv2.meanStdDev (which is 7x faster than numpy's .var()).
     """
     if grey.dtype != np.uint8 or grey.ndim != 2:
         raise ValueError(f"expected (H, W) uint8 grey image, got {grey.shape} {grey.dtype}")
     lap = cv2.Laplacian(grey, cv2.CV_16S, ksize=1)
-    _, std = cv2.meanStdDev(lap)
-    return float(std[0, 0]) ** 2
+    n = lap.size
+    total = int(cv2.sumElems(lap)[0])
+    sum_sq = int(cv2.norm(lap, cv2.NORM_L2SQR))
+    return (n * sum_sq - total * total) / (n * n)
 
 
 _ROWS = 4096  # full windows per np.median call: bounds the temporary copy at 4096 x window floats
