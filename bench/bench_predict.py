@@ -51,6 +51,14 @@ VARIANTS: dict[str, list[str]] = {
     "template_features": ["method=template", "template.features=backbone"],  # same features as EAGLE
     "template": ["method=template"],  # pixel NCC
 }
+# the paper's ablations again on top of the shipped trained model (paired against `eagle_trained`); not in
+# a default run, which they would double: name them with --variants
+TRAINED_ABLATIONS = ("no_amm_memory", "no_glm_memory", "no_modulator_P", "no_reweighting_W", "crop_ratio_1.0",
+                     "crop_ratio_1.2", "crop_ratio_2.0", "s_conf_0.2", "s_conf_0.4", "s_conf_0.8")
+TRAINED_VARIANTS: dict[str, list[str]] = {
+    f"trained_{v}": [*VARIANTS["eagle_trained"], *VARIANTS[v]] for v in TRAINED_ABLATIONS
+}
+ALL_VARIANTS = {**VARIANTS, **TRAINED_VARIANTS}
 # variants that change only the temporal ranking or the post-processing of the base variant's per-frame
 # detections (boxes, s_conf, v; the candidate each frame keeps and what the memories learn are the base
 # run's, chosen by its default score), so they are scored from its records at no model run.
@@ -296,9 +304,9 @@ def run(
         ds = tmp / "synth" if (tmp / "synth" / "cache").is_dir() else make_dataset(tmp, quick, dataset)
         gt = json.loads((ds / "vq_val.json").read_text())
         default = QUICK_VARIANTS if quick else list(VARIANTS)
-        names = [v for v in variants if v in VARIANTS] if variants else default
+        names = [v for v in variants if v in ALL_VARIANTS] if variants else default
         for name in names:
-            cfg = EagleConfig().with_overrides([*VARIANTS[name], f"runner.workers={workers}"])
+            cfg = EagleConfig().with_overrides([*ALL_VARIANTS[name], f"runner.workers={workers}"])
             out = tmp / "pred" / f"{name}.json"
             saved = Path(f"{out}.config.json")
             done = resume and out.is_file() and saved.is_file() and (
@@ -325,9 +333,10 @@ def run(
             rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
             for stage, ms in sorted(stages.items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
-            ref = tmp / "pred" / "eagle.json"
-            if name != "eagle" and ref.is_file():
-                rows += paired_rows(ds / "vq_val.json", ref, out, name)
+            ref_name = "eagle_trained" if name in TRAINED_VARIANTS else "eagle"
+            ref = tmp / "pred" / f"{ref_name}.json"
+            if name != ref_name and ref.is_file():
+                rows += paired_rows(ds / "vq_val.json", ref, out, name, ref_name)
         for name, (base_name, key, overrides) in POST_VARIANTS.items():
             out = tmp / "pred" / f"{base_name}.json"
             if variants is not None and name not in variants and base_name not in variants:
@@ -351,7 +360,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--keep", default=None, help="work folder to keep (and reuse its synth set)")
     ap.add_argument(
-        "--variants", nargs="*", default=None, choices=[*VARIANTS, *POST_VARIANTS], help="subset to run"
+        "--variants", nargs="*", default=None, choices=[*ALL_VARIANTS, *POST_VARIANTS], help="subset to run"
     )
     ap.add_argument("--workers", type=int, default=1, help="query processes per variant")
     ap.add_argument("--dataset", choices=list(SETS), default=None, help="set to build (default synth42)")

@@ -259,7 +259,8 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
                          "preprocess_s": pipe})
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_wall_whole_run_mean",
                          "value": sum(floor) / sum(pipe), "unit": "x", **kw})
-            paired = sorted(f / p for f, p in zip(floor, pipe))  # each run against the floor run just before it
+            # each preprocess run against the floor run just before it
+            paired = sorted(f / p for f, p in zip(floor, pipe, strict=True))
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_wall_whole_run_median_paired",
                          "value": paired[len(paired) // 2] if len(paired) % 2 else
                          (paired[len(paired) // 2 - 1] + paired[len(paired) // 2]) / 2, "unit": "x", **kw,

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 
 from eagle_cli.preprocess.blur import blur_flags, laplacian_variance, rolling_median_centred
 
