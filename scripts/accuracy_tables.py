@@ -38,14 +38,17 @@ LABELS = {
     "template": "template on pixels (`--method template`)",
 }
 
+ABLATIONS = ("no_amm_memory", "no_glm_memory", "no_modulator_P", "no_reweighting_W", "crop_ratio_1.0",
+             "crop_ratio_1.2", "crop_ratio_2.0", "s_conf_0.2", "s_conf_0.4", "s_conf_0.8")
+LABELS.update({f"trained_{v}": f"trained, {LABELS[v]}" for v in ABLATIONS})
+
 
 def rows_by_metric(path: Path) -> dict[str, float]:
     return {r["metric"]: float(r["value"]) for r in json.loads(path.read_text())["rows"]}
 
 
 def variants_in(m: dict[str, float]) -> list[str]:
-    found = {k.split(".")[0] for k in m if k.endswith(".tAP_25")}
-    return [v for v in LABELS if v in found]
+    return [v for v in LABELS if f"{v}.tAP_25" in m]  # names hold dots (crop_ratio_1.0): no split
 
 
 def main_table(m: dict[str, float]) -> list[str]:
@@ -59,15 +62,16 @@ def main_table(m: dict[str, float]) -> list[str]:
     return lines
 
 
-def paired_table(m: dict[str, float]) -> list[str]:
-    rows = [v for v in variants_in(m) if f"{v}.vs_eagle.success_sign_p" in m]
+def paired_table(m: dict[str, float], base: str = "eagle") -> list[str]:
+    rows = [v for v in variants_in(m) if f"{v}.vs_{base}.success_sign_p" in m]
     if not rows:
         return []
-    lines = ["| against EAGLE | success: queries better / worse for it (sign p) | stIoU Wilcoxon p | "
+    against = "EAGLE" if base == "eagle" else "the trained model"
+    lines = [f"| against {against} | success: queries better / worse for it (sign p) | stIoU Wilcoxon p | "
              "GT-frame hits, mean per-query change (Wilcoxon p) | stAP25 change [paired bootstrap 95 %] |",
              "|---|---|---|---|---|"]
     for v in rows:
-        p = f"{v}.vs_eagle."
+        p = f"{v}.vs_{base}."
         lines.append(
             f"| {LABELS[v]} | {m[p + 'success_better']:.0f} / {m[p + 'success_worse']:.0f} "
             f"(p = {m[p + 'success_sign_p']:.3g}) | {m[p + 'stiou_wilcoxon_p']:.3g} | "
@@ -145,6 +149,9 @@ def build() -> str:
         paired = paired_table(m)
         if paired:
             out += ["Paired tests over the queries (`eval/stats.py`, as `eagle compare`):", "", *paired, ""]
+        paired = paired_table(m, "eagle_trained")
+        if paired:
+            out += ["The ablations on top of the trained model, paired against it:", "", *paired, ""]
         if "eagle.ms_per_frame.backbone" in m:
             out += [stage_line(m), ""]
     return "\n".join(out).rstrip()
