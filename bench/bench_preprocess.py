@@ -18,6 +18,7 @@ import json
 import multiprocessing as mp
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -262,9 +263,7 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
             # each preprocess run against the floor run just before it
             paired = sorted(f / p for f, p in zip(floor, pipe, strict=True))
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_wall_whole_run_median_paired",
-                         "value": paired[len(paired) // 2] if len(paired) % 2 else
-                         (paired[len(paired) // 2 - 1] + paired[len(paired) // 2]) / 2, "unit": "x", **kw,
-                         "paired_ratios": paired})
+                         "value": statistics.median(paired), "unit": "x", **kw, "paired_ratios": paired})
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_cpu_whole_run",
                          "value": sum(floor_cpu) / sum(pipe_cpu), "unit": "x", **kw,
                          "floor_cpu_s": floor_cpu, "preprocess_cpu_s": pipe_cpu})

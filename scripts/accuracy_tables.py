@@ -38,9 +38,9 @@ LABELS = {
     "template": "template on pixels (`--method template`)",
 }
 
-ABLATIONS = ("no_amm_memory", "no_glm_memory", "no_modulator_P", "no_reweighting_W", "crop_ratio_1.0",
-             "crop_ratio_1.2", "crop_ratio_2.0", "s_conf_0.2", "s_conf_0.4", "s_conf_0.8")
-LABELS.update({f"trained_{v}": f"trained, {LABELS[v]}" for v in ABLATIONS})
+# bench_predict's trained_<ablation> variants: the ablation on top of the trained model
+LABELS.update({f"trained_{v}": f"trained, {label}" for v, label in list(LABELS.items())
+               if not v.startswith(("eagle", "template"))})
 
 
 def rows_by_metric(path: Path) -> dict[str, float]:
