@@ -404,7 +404,11 @@ class SynthConfig(_Section):
 class TrainConfig(_Section):
     """`eagle train` (paper: AdamW, peak lr 2.5e-3, weight decay 0.05, 25k iterations, 2.5k warm-up)."""
 
-    iterations: int = Field(25000, ge=1, description="optimiser steps (one episode each)")
+    iterations: int = Field(25000, ge=1, description="optimiser steps")
+    episodes_per_step: int = Field(
+        1, ge=1, description="B episodes per optimiser step, their losses averaged (step i runs the episodes "
+        "i*B .. i*B+B-1; B = 1: one episode a step, episode i)"
+    )
     lr: float = Field(2.5e-3, gt=0, description="peak learning rate")
     weight_decay: float = 0.05
     warmup_fraction: float = Field(0.1, ge=0, le=1, description="linear warm-up over this part of the run")

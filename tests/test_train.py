@@ -279,6 +279,42 @@ def test_a_few_iterations_on_one_episode_lower_its_loss_and_every_part_gets_grad
     assert losses[-1] < 0.9 * losses[0], losses
 
 
+def test_a_step_of_b_episodes_has_the_mean_gradient_of_its_episodes() -> None:
+    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.train.episode import FeatureStore, episode_loss
+    from eagle_cli.train.trainer import _config_for_training, _step_losses
+
+    cfg = _tiny_cfg(**{"fusion.checkpoint": "none", "train.episodes_per_step": 2})
+    tcfg = _config_for_training(cfg)
+    seqs = [_ArraySequence(4), _ArraySequence(5)]
+    torch.manual_seed(0)
+    weights = EagleWeights(cfg)
+    loc = EagleLocalizer(tcfg)
+    loc.attach_weights(weights, differentiable=True)
+    store = FeatureStore(loc, 2**28)
+
+    def grads() -> dict[str, torch.Tensor]:
+        return {n: p.grad.clone() for n, p in weights.named_parameters() if p.grad is not None}
+
+    # step 1 of B = 2 runs episodes 2 and 3: each alone, then the step
+    single, single_loss = [], []
+    for e in (2, 3):
+        weights.zero_grad(set_to_none=True)
+        out = episode_loss(loc, sample_episode(seqs, [], tcfg.train, e), tcfg.train, store.get)
+        out["loss"].backward()
+        single.append(grads())
+        single_loss.append(float(out["loss"].detach()))
+    weights.zero_grad(set_to_none=True)
+    got = _step_losses(loc, seqs, [], tcfg, store, 1)
+    step = grads()
+    assert got["loss"] == pytest.approx(sum(single_loss) / 2, rel=1e-12)
+    assert step.keys() == single[0].keys() | single[1].keys() and step
+    zero = torch.zeros(())
+    for n, g in step.items():
+        mean = (single[0].get(n, zero) + single[1].get(n, zero)) / 2
+        torch.testing.assert_close(g, mean.expand_as(g), rtol=1e-5, atol=1e-8)
+
+
 def test_resume_continues_bit_for_bit(tmp_path: Path) -> None:
     from eagle_cli.train.trainer import CHECKPOINT, LOG, MODEL, train
 

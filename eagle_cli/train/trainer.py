@@ -124,6 +124,22 @@ def plot_losses(rows: list[dict], path: Path) -> None:
     tmp.replace(path)
 
 
+def _step_losses(loc, synth: list[TrainSequence], real: list[TrainSequence], tcfg: EagleConfig,
+                 store: FeatureStore, step: int) -> dict[str, float]:
+    """Backpropagate the mean loss of step `step`'s B = train.episodes_per_step episodes (episodes
+    step*B .. step*B+B-1) into the weights' .grad; returns the losses averaged over those episodes. One
+    backward per episode keeps one episode's graph in memory at a time."""
+    b = tcfg.train.episodes_per_step
+    sums: dict[str, float] = {}
+    for k in range(b):
+        ep = sample_episode(synth, real, tcfg.train, step * b + k)
+        losses = episode_loss(loc, ep, tcfg.train, store.get)
+        (losses["loss"] / b if b > 1 else losses["loss"]).backward()
+        for key, v in losses.items():
+            sums[key] = sums.get(key, 0.0) + float(v.detach())
+    return {key: v / b for key, v in sums.items()}
+
+
 def train(
     cfg: EagleConfig,
     synth: list[TrainSequence],
@@ -200,16 +216,14 @@ def train(
             lr = learning_rate(cfg, i)
             for g in opt.param_groups:
                 g["lr"] = lr
-            ep = sample_episode(synth, real, cfg.train, i)
-            losses = episode_loss(loc, ep, tcfg.train, store.get)
             opt.zero_grad(set_to_none=True)
-            losses["loss"].backward()
+            losses = _step_losses(loc, synth, real, tcfg, store, i)
             torch.nn.utils.clip_grad_norm_(weights.parameters(), cfg.train.grad_clip)
             opt.step()
             dt = time.perf_counter() - t0
             row = {
                 "iteration": i,
-                **{k: float(v.detach()) for k, v in losses.items()},
+                **losses,
                 "lr": lr,
                 "seconds": dt,
             }
