@@ -13,7 +13,6 @@ CPU seconds (the bench machine is shared; wall time and the load average are rep
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -123,7 +122,7 @@ def _budget(path: str, size: int, quality: int) -> dict[str, float]:
     from eagle_cli.geometry.letterbox import make_letterbox
     from eagle_cli.preprocess.blur import laplacian_variance
     from eagle_cli.preprocess.cache import ClipCacheWriter
-    from eagle_cli.preprocess.clip import file_hash
+    from eagle_cli.preprocess.hashing import bytes_hash, file_hash
 
     enc: dict[str, object] = {}
     try:
@@ -162,7 +161,7 @@ def _budget(path: str, size: int, quality: int) -> dict[str, float]:
             t3 = time.perf_counter()
             ok, buf = cv2.imencode(".jpg", canvas, params)
             t4 = time.perf_counter()
-            hashlib.blake2b(buf.data, digest_size=32).digest()  # ClipCacheWriter hashes frames.bin
+            bytes_hash(buf.data)  # ClipCacheWriter hashes frames.bin
             t5 = time.perf_counter()
             fh.write(buf.data)
             t6 = time.perf_counter()
@@ -287,7 +286,7 @@ def run(quick: bool = False) -> list[dict]:
     from eagle_cli.config import PreprocessConfig
     from eagle_cli.preprocess.batch import run_jobs
     from eagle_cli.preprocess.cache import ClipCache
-    from eagle_cli.preprocess.clip import file_hash
+    from eagle_cli.preprocess.hashing import file_hash
     from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
     from eagle_cli.preprocess.pattern_video import vq2d_annotations_for_clips, write_pattern_video
 
@@ -347,7 +346,7 @@ def run(quick: bool = False) -> list[dict]:
         big = clips / "hd30_a.mp4"
         t0 = time.perf_counter()
         file_hash(big)
-        row("blake2b_hash_speed", big.stat().st_size / 1e6 / (time.perf_counter() - t0), "MB/s")
+        row("content_hash_speed", big.stat().st_size / 1e6 / (time.perf_counter() - t0), "MB/s")
 
         # peak memory for two clip lengths (fresh process each, one worker in-process)
         for n in ([60, 240] if quick else [100, 600]):

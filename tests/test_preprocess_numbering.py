@@ -100,6 +100,6 @@ def test_portrait_and_meta(cache: Path) -> None:
     assert f.shape == (3, 448, 448, 3) and f.dtype == np.uint8
     assert np.all(f[:, :, : c.letterbox.pad_x - 16] <= 2)  # zero padding (JPEG ringing near the edge aside)
     m = c.meta
-    assert m["format_version"] == 2 and m["source"]["hash"].startswith("blake2b-256:")
+    assert m["format_version"] == 3 and m["source"]["hash"].startswith("xxh3-128:")
     assert m["source"]["size"] == (cache.parent / "clips" / "portrait.mp4").stat().st_size
     assert len(c.blur_scores) == len(c.blur_flags) == c.num_frames

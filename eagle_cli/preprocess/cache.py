@@ -15,7 +15,6 @@ once complete, so a folder under the final name is always a finished clip.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import mmap
 import os
@@ -29,19 +28,15 @@ import numpy as np
 
 from eagle_cli.errors import InputError
 from eagle_cli.geometry.letterbox import Letterbox
+from eagle_cli.preprocess.hashing import bytes_hash, hash_string_of, new_hasher
 
 FORMAT_NAME = "eagle-frame-cache"
-FORMAT_VERSION = 2  # 2: meta.json has the fingerprint and the hashes of frames.bin and the crops
+FORMAT_VERSION = 3  # 2: meta.json has the fingerprint and the hashes of frames.bin and the crops; 3: xxh3-128
 META = "meta.json"
 FRAMES = "frames.bin"
 INDEX = "frames.idx.npy"
 CROPS = "crops"
-HASH = "blake2b-256"
 REPAIR = "rerun `eagle preprocess` to rebuild it"
-
-
-def bytes_hash(data: bytes | memoryview) -> str:
-    return f"{HASH}:{hashlib.blake2b(data, digest_size=32).hexdigest()}"
 
 
 def fingerprint_of(meta: dict[str, Any]) -> str:
@@ -204,6 +199,11 @@ class ClipCache:
         if not problems and meta["clip_uid"] != clip_uid:
             problems = [f"clip_uid: expected {clip_uid!r}, found {meta['clip_uid']!r}"]
         if problems:
+            old = isinstance(meta, dict) and meta.get("format") == FORMAT_NAME
+            v = meta.get("format_version") if old else None
+            if old and _is_int(v) and v < FORMAT_VERSION:
+                raise InputError(f"{meta_path}: clip {clip_uid!r}: made by an older eagle-vq (format_version "
+                                 f"{v}; this version reads {FORMAT_VERSION}); {REPAIR}")
             raise InputError(
                 f"{meta_path}: clip {clip_uid!r}: damaged meta.json ({'; '.join(problems[:5])}); {REPAIR}"
             )
@@ -350,7 +350,7 @@ class ClipCacheWriter:
         (self.tmp / CROPS).mkdir(parents=True)
         self._fh: BinaryIO | None = open(self.tmp / FRAMES, "wb")  # noqa: SIM115 - closed in finish/abort
         self._offsets: list[int] = [0]
-        self._hash = hashlib.blake2b(digest_size=32)
+        self._hash = new_hasher()
         self._crop_hashes: dict[str, str] = {}
         self._params = [int(cv2.IMWRITE_JPEG_QUALITY), self.jpeg_quality]
         self.bytes_written = 0  # every file of the clip folder, once `finish` has run
@@ -403,7 +403,7 @@ class ClipCacheWriter:
             "index": INDEX,
             "jpeg_quality": self.jpeg_quality,
             "bytes": self._offsets[-1],
-            "hash": f"{HASH}:{self._hash.hexdigest()}",
+            "hash": hash_string_of(self._hash),
         }
         for key, c in meta.get("visual_crops", {}).items():
             c["hash"] = self._crop_hashes[key]

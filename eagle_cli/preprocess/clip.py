@@ -3,7 +3,6 @@ cut the visual crops and write the cache folder atomically."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -29,12 +28,12 @@ from eagle_cli.preprocess.decode import (
     open_video,
     probe,
 )
+from eagle_cli.preprocess.hashing import bytes_hash, file_hash
 from eagle_cli.preprocess.jobs import ClipJob
 
 if TYPE_CHECKING:  # workers get the settings as plain fields: no pydantic import in a worker process
     from eagle_cli.config import PreprocessConfig
 
-HASH_NAME = "blake2b-256"
 ASPECT_TOLERANCE = 0.01
 PROGRESS_EVERY = 16
 
@@ -61,15 +60,6 @@ def limit_opencv_threads(threads: int) -> None:
         cv2.setNumThreads(threads)
 
 
-def file_hash(path: Path, chunk: int = 1 << 20) -> str:
-    """blake2b-256 of the whole file (about 0.8 GB/s on one core here)."""
-    h = hashlib.blake2b(digest_size=32)
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return f"{HASH_NAME}:{h.hexdigest()}"
-
-
 def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dict[str, Any]:
     """Everything besides the source bytes that the cached result depends on (resume key)."""
     # every crop field meta.json records (title and rotation too), so a resumed clip equals a fresh one
@@ -87,7 +77,7 @@ def job_params(job: ClipJob, cfg: PreprocessConfig, time_offset_s: float) -> dic
         "required_last": job.required_last,
         "time_offset_s": time_offset_s,
         "original_size": list(job.original_size) if job.original_size else None,
-        "crops_digest": hashlib.blake2b(json.dumps(crops, default=str).encode(), digest_size=16).hexdigest(),
+        "crops_digest": bytes_hash(json.dumps(crops, default=str).encode()),
     }
 
 

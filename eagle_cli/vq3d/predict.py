@@ -184,7 +184,7 @@ def matching_record(path: Path, qpred: dict) -> dict | None:
 def _file_digest(path: Path) -> str | None:
     if not path.is_file():
         return None
-    from eagle_cli.preprocess.clip import file_hash
+    from eagle_cli.preprocess.hashing import file_hash
 
     return file_hash(path)
 
