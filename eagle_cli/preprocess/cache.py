@@ -348,7 +348,9 @@ class ClipCacheWriter:
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         (self.tmp / CROPS).mkdir(parents=True)
-        self._fh: BinaryIO | None = open(self.tmp / FRAMES, "wb")  # noqa: SIM115 - closed in finish/abort
+        # a 1 MiB buffer: a frame's JPEG (tens of kB) is larger than the default buffer, so each frame
+        # would be its own write() call (0.04 against 0.02 ms a frame here)
+        self._fh: BinaryIO | None = open(self.tmp / FRAMES, "wb", buffering=1 << 20)  # noqa: SIM115 - closed in finish/abort
         self._offsets: list[int] = [0]
         self._hash = new_hasher()
         self._crop_hashes: dict[str, str] = {}

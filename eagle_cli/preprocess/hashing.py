@@ -1,8 +1,9 @@
 """Content hashes of the frame cache: the source video, frames.bin, the crops and meta.json.
 
-They identify content (a cache made from other inputs is never reused, a damaged file is named), they do
-not guard against an adversary, so a fast non-cryptographic 128-bit hash serves: xxh3-128 runs at about
-20 GB/s on one core here, against 0.8 GB/s for blake2b, whose cost was a visible part of a 540p frame.
+They identify content (a cache made from other inputs is never reused, a damaged file is named), they
+do not guard against an adversary, so a fast non-cryptographic 128-bit hash serves: xxh3-128 hashes a
+frame's JPEG at about 25 GB/s on one core here, against 0.8 GB/s for blake2b, whose cost was a visible
+part of a 540p frame.
 """
 
 from __future__ import annotations
