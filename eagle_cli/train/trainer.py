@@ -20,6 +20,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -34,6 +35,9 @@ from eagle_cli.model.learned import (
 from eagle_cli.train.data import TrainSequence, sample_episode
 from eagle_cli.train.episode import FeatureStore, episode_loss
 from eagle_cli.utils.io import atomic_write_json
+
+if TYPE_CHECKING:
+    from eagle_cli.model.tracker import EagleLocalizer
 
 CHECKPOINT = "checkpoint.pt"
 MODEL = "model.pt"
@@ -124,8 +128,8 @@ def plot_losses(rows: list[dict], path: Path) -> None:
     tmp.replace(path)
 
 
-def _step_losses(loc, synth: list[TrainSequence], real: list[TrainSequence], tcfg: EagleConfig,
-                 store: FeatureStore, step: int) -> dict[str, float]:
+def _step_losses(loc: EagleLocalizer, synth: list[TrainSequence], real: list[TrainSequence],
+                 tcfg: EagleConfig, store: FeatureStore, step: int) -> dict[str, float]:
     """Backpropagate the mean loss of step `step`'s B = train.episodes_per_step episodes (episodes
     step*B .. step*B+B-1) into the weights' .grad; returns the losses averaged over those episodes. One
     backward per episode keeps one episode's graph in memory at a time."""
