@@ -8,9 +8,10 @@ RUN_DIR holds:
 - `log.jsonl`: one line per iteration {iteration, loss, seg, tck, lr, seconds};
 - `loss.png`, `summary.json` (at the end).
 
-Resume: the episode of iteration i depends only on (train.seed, i), the model's only randomness is its
-seeded initialisation, and the AdamW state is restored, so on one CPU a resumed run repeats the
-uninterrupted one bit for bit. The log is cut back to the checkpoint's iteration first.
+Resume: episode k depends only on (train.seed, k) and step i runs episodes i*B .. i*B+B-1
+(B = train.episodes_per_step), the model's only randomness is its seeded initialisation, and the AdamW
+state is restored, so on one CPU a resumed run repeats the uninterrupted one bit for bit. The log is cut
+back to the checkpoint's iteration first.
 """
 
 from __future__ import annotations
@@ -135,13 +136,19 @@ def _step_losses(loc: EagleLocalizer, synth: list[TrainSequence], real: list[Tra
     backward per episode keeps one episode's graph in memory at a time."""
     b = tcfg.train.episodes_per_step
     sums: dict[str, float] = {}
+    counts: dict[str, int] = {}
     for k in range(b):
         ep = sample_episode(synth, real, tcfg.train, step * b + k)
         losses = episode_loss(loc, ep, tcfg.train, store.get)
         (losses["loss"] / b if b > 1 else losses["loss"]).backward()
         for key, v in losses.items():
-            sums[key] = sums.get(key, 0.0) + float(v.detach())
-    return {key: v / b for key, v in sums.items()}
+            x = float(v.detach())
+            sums.setdefault(key, 0.0)
+            counts.setdefault(key, 0)
+            if math.isfinite(x) or key == "loss":  # the monitors are NaN where an episode has no such frame
+                sums[key] += x
+                counts[key] += 1
+    return {key: sums[key] / counts[key] if counts[key] else float("nan") for key in sums}
 
 
 def train(
