@@ -135,20 +135,16 @@ def _step_losses(loc: EagleLocalizer, synth: list[TrainSequence], real: list[Tra
     step*B .. step*B+B-1) into the weights' .grad; returns the losses averaged over those episodes. One
     backward per episode keeps one episode's graph in memory at a time."""
     b = tcfg.train.episodes_per_step
-    sums: dict[str, float] = {}
-    counts: dict[str, int] = {}
+    values: dict[str, list[float]] = {}
     for k in range(b):
         ep = sample_episode(synth, real, tcfg.train, step * b + k)
         losses = episode_loss(loc, ep, tcfg.train, store.get)
         (losses["loss"] / b if b > 1 else losses["loss"]).backward()
         for key, v in losses.items():
-            x = float(v.detach())
-            sums.setdefault(key, 0.0)
-            counts.setdefault(key, 0)
-            if math.isfinite(x) or key == "loss":  # the monitors are NaN where an episode has no such frame
-                sums[key] += x
-                counts[key] += 1
-    return {key: sums[key] / counts[key] if counts[key] else float("nan") for key in sums}
+            values.setdefault(key, []).append(float(v.detach()))
+    # the monitors are NaN where an episode has no such frame; a NaN loss stays NaN (divergence check)
+    kept = {key: v if key == "loss" else [x for x in v if math.isfinite(x)] for key, v in values.items()}
+    return {key: sum(v) / len(v) if v else float("nan") for key, v in kept.items()}
 
 
 def train(
