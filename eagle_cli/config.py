@@ -438,6 +438,10 @@ class TrainConfig(_Section):
         True, description="L_seg on the fused map with the GLM's scale pyramid, as inference computes it "
         "(false: the GLM at the query's scale only)"
     )
+    feature_adapter: bool = Field(
+        False, description="also learn a residual 1x1 conv on the normalised backbone features that both "
+        "memories read (starts at the identity)"
+    )
     checkpoint_every: int = Field(50, ge=1, description="write the run's checkpoint every K iterations")
     seed: int = 0
     n_augment: int = Field(

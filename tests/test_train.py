@@ -348,6 +348,36 @@ def test_resume_continues_bit_for_bit(tmp_path: Path) -> None:
         )
 
 
+def test_the_feature_adapter_starts_at_the_identity_learns_and_round_trips(tmp_path: Path) -> None:
+    from eagle_cli.model.learned import FeatureAdapter
+    from eagle_cli.train.trainer import MODEL, train
+
+    f = torch.randn(2, 5, 3, 4)
+    assert torch.equal(FeatureAdapter(5)(f), f)
+    # a model without the adapter is the same draw as before: the adapter takes no random numbers
+    torch.manual_seed(3)
+    plain = EagleWeights(EagleConfig())
+    torch.manual_seed(3)
+    with_adapter = EagleWeights(EagleConfig(), adapter_channels=5)
+    assert all(torch.equal(v, with_adapter.state_dict()[k]) for k, v in plain.state_dict().items())
+    cfg = _tiny_cfg(**{"train.iterations": 3, "train.feature_adapter": "true"})
+    train(cfg, [_ArraySequence(4)], [], tmp_path / "run", show_progress=False)
+    back = load_weights(tmp_path / "run" / MODEL, cfg)
+    assert back.adapter is not None
+    w = back.adapter.weight.detach()
+    assert w.shape == (32, 32) and float(w.abs().sum()) > 0  # s8: 32 channels; it moved off the identity
+    saved = read_checkpoint(tmp_path / "run" / MODEL)["state_dict"]
+    assert torch.equal(saved["adapter.weight"], w)
+    # the loaded adapter is what the localizer applies to the features
+    from eagle_cli.model.tracker import EagleLocalizer
+
+    loc = EagleLocalizer(cfg.with_overrides(["fusion.checkpoint=none"]))
+    loc.attach_weights(back)
+    g = torch.randn(1, 32, 4, 4)
+    want = g + torch.einsum("dc,nchw->ndhw", w, g) + back.adapter.bias.detach()[None, :, None, None]
+    torch.testing.assert_close(loc.adapt_features(g), want)
+
+
 # -- checkpoint format ---------------------------------------------------------------------------
 
 

@@ -7,7 +7,9 @@
 - `glm_label`: the GLM's label y(d) and spatial weight sw(d) as functions of the distance d (canonical
   cells) to the target centre, piecewise linear over `bins` bins (DiMP's distance-binned label encoders),
   initialised to the weight-free Gaussian and centre weight;
-- the steepest-descent regularisations delta (AMM) and lambda (GLM), as log-parameters.
+- the steepest-descent regularisations delta (AMM) and lambda (GLM), as log-parameters;
+- optionally (`train.feature_adapter`) `adapter`: a residual 1x1 conv on the normalised backbone features
+  that both memories read, starting at the identity.
 
 Checkpoint file (torch, read with ``weights_only=True``): a dict with ``format`` = FORMAT_NAME,
 ``format_version`` (2: the residual fusion and W, what training writes; 1: the direct form), ``backbone``
@@ -68,10 +70,25 @@ class DistanceLabelEncoder(nn.Module):
         return y, sw
 
 
-class EagleWeights(nn.Module):
-    """Everything `eagle train` learns (see the module docstring)."""
+class FeatureAdapter(nn.Module):
+    """(N, C, h, w) normalised backbone features -> (N, C, h, w): f + W f + b, a learned 1x1 conv added to
+    the features both memories read. W and b start at zero (no random draw), so an untrained adapter is
+    the identity and a model without one is unchanged."""
 
-    def __init__(self, cfg: EagleConfig, residual: bool = True) -> None:
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.zeros(channels, channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        return f + torch.einsum("dc,nchw->ndhw", self.weight, f) + self.bias[None, :, None, None]
+
+
+class EagleWeights(nn.Module):
+    """Everything `eagle train` learns (see the module docstring). `adapter_channels` > 0 adds a
+    FeatureAdapter over that many backbone channels (`train.feature_adapter`)."""
+
+    def __init__(self, cfg: EagleConfig, residual: bool = True, adapter_channels: int = 0) -> None:
         super().__init__()
         d = cfg.amm.label_dim
         g = cfg.glm
@@ -92,6 +109,13 @@ class EagleWeights(nn.Module):
         # statistics and learns only its affine part, in training as at inference
         self.fusion.kappa[1].eval()
         self.init_like_weight_free()
+        # created after the seeded initialisation above (and without a random draw), so that a model
+        # without it is bit for bit what it was
+        self.adapter = FeatureAdapter(adapter_channels) if adapter_channels > 0 else None
+
+    def adapt(self, f: torch.Tensor) -> torch.Tensor:
+        """(N, C, h, w) normalised features -> what the memories read (the adapter's output, if any)."""
+        return f if self.adapter is None else self.adapter(f)
 
     @torch.no_grad()
     def init_like_weight_free(self, gain_amm: float = 4.0, gain_glm: float = 2.0, small: float = 0.1) -> None:
@@ -212,7 +236,13 @@ def load_weights(path: str | Path, cfg: EagleConfig) -> EagleWeights:
     """The checkpoint's EagleWeights for `cfg` (backbone and label_dim checked)."""
     data = read_checkpoint(path)
     check_backbone(path, data, cfg)
-    weights = EagleWeights(cfg, residual=data["format_version"] >= 2)
+    sd = data["state_dict"]
+    adapter = sd.get("adapter.weight")
+    weights = EagleWeights(
+        cfg,
+        residual=data["format_version"] >= 2,
+        adapter_channels=int(adapter.shape[0]) if isinstance(adapter, torch.Tensor) else 0,
+    )
     try:
         weights.load_state_dict(data["state_dict"])
     except RuntimeError as exc:

@@ -168,6 +168,11 @@ class EagleLocalizer:
         """(n, S, S, 3) uint8 -> (n, C, S/stride, S/stride) float32: ((F - mean) / std) * scale."""
         return normalise_features(self.backbone(frames_to_tensor(frames)).float().cpu(), scale, mean, std)
 
+    def adapt_features(self, feats: torch.Tensor) -> torch.Tensor:
+        """(n, C, h, w) normalised features -> what both memories read: the learned adapter's output when
+        the attached weights have one, else the features themselves."""
+        return feats if self.weights is None else self.weights.adapt(feats)
+
     # -- initialize --------------------------------------------------------------------------
     def initialize(self, query: QueryInput) -> TrackerState:
         with torch.set_grad_enabled(self.differentiable):
@@ -204,7 +209,7 @@ class EagleLocalizer:
                 feat_std = valid_feats.std(dim=(-2, -1)).clamp(min=1e-3)
                 feats = feats / feat_std[None, :, None, None]
         feat_scale = float(1.0 / torch.sqrt((feats[0] ** 2).sum(0).mean()).clamp(min=1e-6))
-        feats = feats * feat_scale
+        feats = self.adapt_features(feats * feat_scale)
         lb = query.frames.letterbox
         valid = (float(lb.pad_x), float(lb.pad_y), float(lb.pad_x + lb.new_w), float(lb.pad_y + lb.new_h))
         amm, glm = self._memories(stride)
@@ -427,7 +432,8 @@ class EagleLocalizer:
             imgs = query.frames.frames(idx)
             t1 = time.process_time()
             raw = self.clip_features.get(query.frames, idx)
-            feats = normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std)
+            with torch.no_grad():
+                feats = self.adapt_features(normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std))
             t2 = time.process_time()
             timings["read"] = timings.get("read", 0.0) + t1 - t
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1

@@ -122,7 +122,8 @@ def episode_loss(
     sigma_g = cfg.glm.label_sigma_factor * cfg.glm.target_cells
     segs, tcks, ious, absent_fp = [], [], [], []
     for seq, j in episode.later:
-        feat = normalise_features(features(seq, j), st.feat_scale, st.feat_mean, st.feat_std)
+        raw = features(seq, j)
+        feat = loc.adapt_features(normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std))
         m = seq.mask(j) if seq is episode.sequence else np.zeros((size, size), np.float32)
         amm_out = amm.apply(feat)
         # the fused map as inference computes it (the GLM's scale pyramid included)

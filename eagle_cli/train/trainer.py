@@ -29,6 +29,7 @@ from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
 from eagle_cli.model.learned import (
     EagleWeights,
+    FeatureAdapter,
     checkpoint_payload,
     read_checkpoint,
     save_checkpoint,
@@ -177,6 +178,9 @@ def train(
     tcfg = _config_for_training(cfg)
     torch.manual_seed(cfg.train.seed)
     weights = EagleWeights(cfg)
+    loc = EagleLocalizer(tcfg, backbone)
+    if cfg.train.feature_adapter:
+        weights.adapter = FeatureAdapter(loc.backbone.channels)
     opt = torch.optim.AdamW(weights.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     start = 0
     if resume and ckpt_path.exists():
@@ -191,7 +195,6 @@ def train(
         for name in (CHECKPOINT, MODEL, LOG, "loss.png", "summary.json"):
             (out / name).unlink(missing_ok=True)
     rows = _read_log(out / LOG, start)
-    loc = EagleLocalizer(tcfg, backbone)
     loc.attach_weights(weights, differentiable=True)
     store = FeatureStore(loc, cfg.train.feature_cache_mb * 2**20)
     weights.train()
