@@ -442,6 +442,9 @@ class TrainConfig(_Section):
         False, description="also learn a residual 1x1 conv on the normalised backbone features that both "
         "memories read (starts at the identity)"
     )
+    adapter_hidden: int = Field(
+        0, ge=0, description="the feature adapter's hidden 1x1 channels with a ReLU (0: one linear 1x1 conv)"
+    )
     checkpoint_every: int = Field(50, ge=1, description="write the run's checkpoint every K iterations")
     seed: int = 0
     n_augment: int = Field(

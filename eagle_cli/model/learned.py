@@ -71,24 +71,34 @@ class DistanceLabelEncoder(nn.Module):
 
 
 class FeatureAdapter(nn.Module):
-    """(N, C, h, w) normalised backbone features -> (N, C, h, w): f + W f + b, a learned 1x1 conv added to
-    the features both memories read. W and b start at zero (no random draw), so an untrained adapter is
-    the identity and a model without one is unchanged."""
+    """(N, C, h, w) normalised backbone features -> (N, C, h, w): f + W f + b (hidden = 0), or
+    f + W relu(V f + a) + b with `hidden` channels (V, a drawn at random), a learned 1x1 map added to the
+    features both memories read. W and b start at zero, so an untrained adapter is the identity."""
 
-    def __init__(self, channels: int) -> None:
+    def __init__(self, channels: int, hidden: int = 0) -> None:
         super().__init__()
-        self.weight = nn.Parameter(torch.zeros(channels, channels))
+        self.hidden = hidden
+        if hidden > 0:
+            self.inner = nn.Parameter(torch.randn(hidden, channels) / channels**0.5)
+            self.inner_bias = nn.Parameter(torch.zeros(hidden))
+        self.weight = nn.Parameter(torch.zeros(channels, hidden if hidden > 0 else channels))
         self.bias = nn.Parameter(torch.zeros(channels))
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
-        return f + torch.einsum("dc,nchw->ndhw", self.weight, f) + self.bias[None, :, None, None]
+        x = f
+        if self.hidden > 0:
+            pre = torch.einsum("dc,nchw->ndhw", self.inner, f) + self.inner_bias[None, :, None, None]
+            x = torch.relu(pre)
+        return f + torch.einsum("dc,nchw->ndhw", self.weight, x) + self.bias[None, :, None, None]
 
 
 class EagleWeights(nn.Module):
     """Everything `eagle train` learns (see the module docstring). `adapter_channels` > 0 adds a
     FeatureAdapter over that many backbone channels (`train.feature_adapter`)."""
 
-    def __init__(self, cfg: EagleConfig, residual: bool = True, adapter_channels: int = 0) -> None:
+    def __init__(
+        self, cfg: EagleConfig, residual: bool = True, adapter_channels: int = 0, adapter_hidden: int = 0
+    ) -> None:
         super().__init__()
         d = cfg.amm.label_dim
         g = cfg.glm
@@ -111,7 +121,7 @@ class EagleWeights(nn.Module):
         self.init_like_weight_free()
         # created after the seeded initialisation above (and without a random draw), so that a model
         # without it is bit for bit what it was
-        self.adapter = FeatureAdapter(adapter_channels) if adapter_channels > 0 else None
+        self.adapter = FeatureAdapter(adapter_channels, adapter_hidden) if adapter_channels > 0 else None
 
     def adapt(self, f: torch.Tensor) -> torch.Tensor:
         """(N, C, h, w) normalised features -> what the memories read (the adapter's output, if any)."""
@@ -237,11 +247,12 @@ def load_weights(path: str | Path, cfg: EagleConfig) -> EagleWeights:
     data = read_checkpoint(path)
     check_backbone(path, data, cfg)
     sd = data["state_dict"]
-    adapter = sd.get("adapter.weight")
+    adapter, inner = sd.get("adapter.weight"), sd.get("adapter.inner")
     weights = EagleWeights(
         cfg,
         residual=data["format_version"] >= 2,
         adapter_channels=int(adapter.shape[0]) if isinstance(adapter, torch.Tensor) else 0,
+        adapter_hidden=int(inner.shape[0]) if isinstance(inner, torch.Tensor) else 0,
     )
     try:
         weights.load_state_dict(data["state_dict"])

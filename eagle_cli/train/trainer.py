@@ -180,7 +180,7 @@ def train(
     weights = EagleWeights(cfg)
     loc = EagleLocalizer(tcfg, backbone)
     if cfg.train.feature_adapter:
-        weights.adapter = FeatureAdapter(loc.backbone.channels)
+        weights.adapter = FeatureAdapter(loc.backbone.channels, cfg.train.adapter_hidden)
     opt = torch.optim.AdamW(weights.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     start = 0
     if resume and ckpt_path.exists():
