@@ -103,6 +103,9 @@ class LocalisationModel:
         self.label_encoder = label_encoder
         # training: unrolled iterations in the autograd graph (`iterates` keeps them), learned reg_lambda
         self.differentiable = False
+        # learned weights were trained through the unrolled steps, which never backtrack: inference with
+        # them takes the same steps (False); the weight-free GLM keeps the monotone guard
+        self.monotone = True
         self.reg_lambda: float | torch.Tensor = cfg.reg_lambda
         self.iterates: list[torch.Tensor] = []
         self.stride = stride
@@ -189,7 +192,7 @@ class LocalisationModel:
         if self.differentiable:
             self.iterates = steepest_descent_unrolled(module, x0, num_iter)
             return self.iterates[-1] if self.iterates else x0
-        self.last_result = steepest_descent(module, x0, num_iter)
+        self.last_result = steepest_descent(module, x0, num_iter, monotone=self.monotone)
         return self.last_result.x
 
     # -- learning ----------------------------------------------------------------------------

@@ -150,6 +150,7 @@ class EagleLocalizer:
         amm = AppearanceModel(cfg.amm, label_enc, weight_enc)
         glm = LocalisationModel(cfg.glm, stride, w.glm_label)
         amm.differentiable = glm.differentiable = self.differentiable
+        glm.monotone = False
         if self.differentiable:
             amm.reg_delta, glm.reg_lambda = w.reg_delta(), w.reg_lambda()
         else:
