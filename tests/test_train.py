@@ -354,6 +354,7 @@ def test_the_feature_adapter_starts_at_the_identity_learns_and_round_trips(tmp_p
 
     f = torch.randn(2, 5, 3, 4)
     assert torch.equal(FeatureAdapter(5)(f), f)
+    assert torch.equal(FeatureAdapter(5, hidden=3)(f), f)  # the output layer starts at zero
     # a model without the adapter is the same draw as before: the adapter takes no random numbers
     torch.manual_seed(3)
     plain = EagleWeights(EagleConfig())
@@ -376,6 +377,32 @@ def test_the_feature_adapter_starts_at_the_identity_learns_and_round_trips(tmp_p
     g = torch.randn(1, 32, 4, 4)
     want = g + torch.einsum("dc,nchw->ndhw", w, g) + back.adapter.bias.detach()[None, :, None, None]
     torch.testing.assert_close(loc.adapt_features(g), want)
+
+
+def test_with_learned_weights_the_glm_at_inference_is_the_unrolled_filter_it_was_trained_with() -> None:
+    """The hinge residual's Gauss-Newton step can raise the loss (the weight-free GLM then halves it or
+    stops); training never backtracks, so inference with learned weights must take the same steps."""
+    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.train.episode import _query_of
+
+    cfg = _tiny_cfg(**{"fusion.checkpoint": "none", "train.feature_adapter": "true"})
+    seq = _ArraySequence(6)
+    query, mask0 = _query_of(seq, 0)
+    torch.manual_seed(1)
+    weights = EagleWeights(cfg, adapter_channels=32)
+    with torch.no_grad():  # an adapter with a bias: every cell gains a common part (what broke inference)
+        weights.adapter.bias.normal_(0.0, 0.5)
+    filters = {}
+    for differentiable in (True, False):
+        loc = EagleLocalizer(cfg, initial_mask_fn=lambda *_: mask0)
+        loc.attach_weights(weights, differentiable=differentiable)
+        filters[differentiable] = loc.initialize(query).glm.c.detach()
+    assert float(filters[False].abs().sum()) > 0
+    torch.testing.assert_close(filters[False], filters[True], rtol=1e-5, atol=1e-7)
+    # the weight-free GLM keeps the monotone guard: its loss history never rises
+    loc = EagleLocalizer(cfg, initial_mask_fn=lambda *_: mask0)
+    losses = loc.initialize(query).glm.last_result.losses
+    assert all(b <= a for a, b in zip(losses, losses[1:], strict=False))
 
 
 # -- checkpoint format ---------------------------------------------------------------------------
