@@ -439,8 +439,8 @@ class TrainConfig(_Section):
         "(false: the GLM at the query's scale only)"
     )
     feature_adapter: bool = Field(
-        False, description="also learn a residual 1x1 conv on the normalised backbone features that both "
-        "memories read (starts at the identity)"
+        True, description="also learn a residual 1x1 conv on the normalised backbone features that both "
+        "memories read (starts at the identity; chosen on the dev sets)"
     )
     adapter_hidden: int = Field(
         0, ge=0, description="the feature adapter's hidden 1x1 channels with a ReLU (0: one linear 1x1 conv)"
