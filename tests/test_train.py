@@ -459,7 +459,9 @@ def test_a_format_1_checkpoint_still_loads_as_the_direct_form(tmp_path: Path) ->
     back = load_weights(tmp_path / "v1.pt", cfg)
     assert not back.residual and not back.fusion.residual
     assert all(torch.equal(v, direct.state_dict()[k]) for k, v in back.state_dict().items())
-    assert checkpoint_payload(EagleWeights(cfg), cfg)["format_version"] == FORMAT_VERSION == 2
+    assert checkpoint_payload(EagleWeights(cfg), cfg)["format_version"] == 2
+    with_adapter = checkpoint_payload(EagleWeights(cfg, adapter_channels=56), cfg)
+    assert with_adapter["format_version"] == FORMAT_VERSION == 3
 
 
 def test_checkpoint_errors_name_the_file(tmp_path: Path) -> None:

@@ -12,7 +12,8 @@
   that both memories read, starting at the identity.
 
 Checkpoint file (torch, read with ``weights_only=True``): a dict with ``format`` = FORMAT_NAME,
-``format_version`` (2: the residual fusion and W, what training writes; 1: the direct form), ``backbone``
+``format_version`` (3: with the feature adapter, what training writes by default; 2: the residual fusion and
+W without it; 1: the direct form), ``backbone``
 {name, taps, channels}, ``config`` (the full EagleConfig that trained it), ``state_dict``, and, for
 training runs, ``train`` (iteration, optimiser state). A newer format version or a backbone other than
 the one configured fails with an InputError naming the file.
@@ -35,7 +36,9 @@ from eagle_cli.model.fusion import LearnedFusion
 from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
 
 FORMAT_NAME = "eagle-vq-checkpoint"
-FORMAT_VERSION = 2  # 2: residual fusion and W (what `eagle train` writes); 1: the direct form, still read
+# 3: + the feature adapter (an older eagle-vq must refuse it, not misread it); 2: residual fusion and W;
+# 1: the direct form; all still read
+FORMAT_VERSION = 3
 DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "eagle_default.pt"
 
 
@@ -72,8 +75,8 @@ class DistanceLabelEncoder(nn.Module):
 
 class FeatureAdapter(nn.Module):
     """(N, C, h, w) normalised backbone features -> (N, C, h, w): f + W f + b (hidden = 0), or
-    f + W relu(V f + a) + b with `hidden` channels (V, a drawn at random), a learned 1x1 map added to the
-    features both memories read. W and b start at zero, so an untrained adapter is the identity."""
+    f + W relu(V f + a) + b with `hidden` channels (V drawn at random, a = 0), a learned 1x1 map added to
+    the features both memories read. W and b start at zero, so an untrained adapter is the identity."""
 
     def __init__(self, channels: int, hidden: int = 0) -> None:
         super().__init__()
@@ -119,8 +122,8 @@ class EagleWeights(nn.Module):
         # statistics and learns only its affine part, in training as at inference
         self.fusion.kappa[1].eval()
         self.init_like_weight_free()
-        # created after the seeded initialisation above (and without a random draw), so that a model
-        # without it is bit for bit what it was
+        # created after the seeded initialisation above, so that the other parts start as they did
+        # without it
         self.adapter = FeatureAdapter(adapter_channels, adapter_hidden) if adapter_channels > 0 else None
 
     def adapt(self, f: torch.Tensor) -> torch.Tensor:
@@ -188,7 +191,7 @@ def backbone_signature(cfg: EagleConfig) -> dict[str, Any]:
 def checkpoint_payload(weights: EagleWeights, cfg: EagleConfig, train: dict[str, Any] | None = None) -> dict:
     out: dict[str, Any] = {
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION if weights.residual else 1,
+        "format_version": 3 if weights.adapter is not None else 2 if weights.residual else 1,
         "backbone": backbone_signature(cfg),
         "config": cfg.model_dump(mode="json"),
         "state_dict": {k: v.detach().clone() for k, v in weights.state_dict().items()},
