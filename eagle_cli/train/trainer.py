@@ -29,7 +29,6 @@ from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
 from eagle_cli.model.learned import (
     EagleWeights,
-    FeatureAdapter,
     checkpoint_payload,
     read_checkpoint,
     save_checkpoint,
@@ -176,11 +175,10 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     cfg = cfg.model_copy(update={"fusion": cfg.fusion.model_copy(update={"checkpoint": None})})
     tcfg = _config_for_training(cfg)
+    loc = EagleLocalizer(tcfg, backbone)  # before the seed: the weights' draws start right after it
     torch.manual_seed(cfg.train.seed)
-    weights = EagleWeights(cfg)
-    loc = EagleLocalizer(tcfg, backbone)
-    if cfg.train.feature_adapter:
-        weights.adapter = FeatureAdapter(loc.backbone.channels, cfg.train.adapter_hidden)
+    channels = loc.backbone.channels if cfg.train.feature_adapter else 0
+    weights = EagleWeights(cfg, adapter_channels=channels, adapter_hidden=cfg.train.adapter_hidden)
     opt = torch.optim.AdamW(weights.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     start = 0
     if resume and ckpt_path.exists():
