@@ -38,12 +38,11 @@ LABELS = {
     "template": "template on pixels (`--method template`)",
 }
 
-# bench_predict's trained_<ablation> variants: the ablation on top of the trained model; previous_*: the
-# same rows of the model shipped before the current one (renamed when it was replaced)
+# bench_predict's trained_<ablation> variants: the ablation on top of the trained model; previous_trained: the
+# model shipped before the current one (its rows renamed when it was replaced)
 _ABLATIONS = [(v, label) for v, label in LABELS.items() if not v.startswith(("eagle", "template"))]
 LABELS.update({f"trained_{v}": f"trained, {label}" for v, label in _ABLATIONS})
 LABELS["previous_trained"] = "EAGLE with the model shipped before (no feature adapter)"
-LABELS.update({f"previous_trained_{v}": f"previous trained model, {label}" for v, label in _ABLATIONS})
 
 
 def rows_by_metric(path: Path) -> dict[str, float]:
@@ -69,7 +68,7 @@ def paired_table(m: dict[str, float], base: str = "eagle") -> list[str]:
     rows = [v for v in variants_in(m) if f"{v}.vs_{base}.success_sign_p" in m]
     if not rows:
         return []
-    against = {"eagle": "EAGLE", "eagle_trained": "the trained model"}.get(base, "the previous trained model")
+    against = {"eagle": "EAGLE", "eagle_trained": "the trained model"}[base]
     lines = [f"| against {against} | success: queries better / worse for it (sign p) | stIoU Wilcoxon p | "
              "GT-frame hits, mean per-query change (Wilcoxon p) | stAP25 change [paired bootstrap 95 %] |",
              "|---|---|---|---|---|"]
@@ -155,9 +154,6 @@ def build() -> str:
         paired = paired_table(m, "eagle_trained")
         if paired:
             out += ["The ablations on top of the trained model, paired against it:", "", *paired, ""]
-        paired = paired_table(m, "previous_trained")
-        if paired:
-            out += ["The ablations on top of the model shipped before, paired against it:", "", *paired, ""]
         if "eagle.ms_per_frame.backbone" in m:
             out += [stage_line(m), ""]
     return "\n".join(out).rstrip()
