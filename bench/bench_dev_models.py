@@ -22,42 +22,6 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 BENCH = "dev_models"
-OUTCOMES = ("hit", "big", "small", "shifted", "away", "none")
-
-
-def frame_outcome(box: list[float] | None, gt: list[float]) -> str:
-    """One GT frame's per-frame box (xyxy or None) against its GT box (xyxy) -> an OUTCOMES name."""
-    if box is None or any(v is None for v in box):
-        return "none"
-    from bench_predict import box_iou_xyxy
-
-    ga = (gt[2] - gt[0]) * (gt[3] - gt[1])
-    pa = max(0.0, box[2] - box[0]) * max(0.0, box[3] - box[1])
-    iw = max(0.0, min(box[2], gt[2]) - max(box[0], gt[0]))
-    ih = max(0.0, min(box[3], gt[3]) - max(box[1], gt[1]))
-    inter = iw * ih
-    if box_iou_xyxy(box, gt) >= 0.5:
-        return "hit"
-    if inter == 0:
-        return "away"
-    if inter >= 0.8 * ga and pa > ga:
-        return "big"
-    if inter >= 0.8 * pa and pa < ga:
-        return "small"
-    return "shifted"
-
-
-def frame_outcomes(ann: Path, out: Path) -> dict[str, float]:
-    """Share (%) of each outcome over the GT frames in the queries' search windows (pooled)."""
-    from bench_predict import gt_frame_boxes
-
-    counts = dict.fromkeys(OUTCOMES, 0)
-    for _, box, gt in gt_frame_boxes(ann, out):
-        counts[frame_outcome(box, gt)] += 1
-    n = max(1, sum(counts.values()))
-    return {k: 100.0 * v / n for k, v in counts.items()}
-
-
 def run(keep: Path, models: list[tuple[str, list[str]]]) -> list[dict]:
     import bench_predict as bp
 
@@ -89,7 +53,7 @@ def rows_of(name: str, overrides: list[str], ann: Path, out: Path) -> list[dict]
     rows = [{**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": u} for k, u in bp.METRICS.items()]
     hit = 100 * bp.frame_hit_rate(ann, out)
     rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": hit, "unit": "%"})
-    for k, v in frame_outcomes(ann, out).items():
+    for k, v in bp.frame_outcomes(ann, out).items():
         rows.append({**base, "metric": f"{name}.frames.{k}", "value": v, "unit": "%"})
     return rows
 

@@ -166,6 +166,40 @@ def query_frame_hits(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, 
     return counts
 
 
+# what a GT frame's per-frame box is: IoU >= 0.5 (hit), contains >= 80 % of the GT box but is larger (big),
+# lies >= 80 % inside it but is smaller (small), overlaps otherwise (shifted), misses it (away), or is absent
+OUTCOMES = ("hit", "big", "small", "shifted", "away", "none")
+
+
+def frame_outcome(box: list[float] | None, gt: list[float]) -> str:
+    """One GT frame's per-frame box (xyxy or None) against its GT box (xyxy) -> an OUTCOMES name."""
+    if box is None or any(v is None for v in box):
+        return "none"
+    ga = (gt[2] - gt[0]) * (gt[3] - gt[1])
+    pa = max(0.0, box[2] - box[0]) * max(0.0, box[3] - box[1])
+    iw = max(0.0, min(box[2], gt[2]) - max(box[0], gt[0]))
+    ih = max(0.0, min(box[3], gt[3]) - max(box[1], gt[1]))
+    inter = iw * ih
+    if box_iou_xyxy(box, gt) >= 0.5:
+        return "hit"
+    if inter == 0:
+        return "away"
+    if inter >= 0.8 * ga and pa > ga:
+        return "big"
+    if inter >= 0.8 * pa and pa < ga:
+        return "small"
+    return "shifted"
+
+
+def frame_outcomes(ann: Path, out: Path) -> dict[str, float]:
+    """Share (%) of each outcome over the GT frames in the queries' search windows (pooled)."""
+    counts = dict.fromkeys(OUTCOMES, 0)
+    for _, box, gt in gt_frame_boxes(ann, out):
+        counts[frame_outcome(box, gt)] += 1
+    n = max(1, sum(counts.values()))
+    return {k: 100.0 * v / n for k, v in counts.items()}
+
+
 def frame_hit_rate(ann: Path, out: Path, threshold: float = 0.5) -> float:
     """Fraction of ground-truth response-track frames (pooled over queries) whose per-frame box in
     the records of `out` has IoU >= threshold with the GT box: how well the model localises the object
@@ -331,6 +365,8 @@ def run(
                 rows.append({**base, "metric": metric, "value": wall, "unit": "frames/s"})
             hit = frame_hit_rate(ds / "vq_val.json", out)
             rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
+            for k, v in frame_outcomes(ds / "vq_val.json", out).items():
+                rows.append({**base, "metric": f"{name}.frames.{k}", "value": v, "unit": "%"})
             for stage, ms in sorted(stages.items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
             ref_name = "eagle_trained" if name in TRAINED_VARIANTS else "eagle"

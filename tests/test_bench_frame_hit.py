@@ -11,7 +11,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
-from bench_predict import box_iou_xyxy, frame_hit_rate  # noqa: E402
+from bench_predict import box_iou_xyxy, frame_hit_rate, frame_outcome, frame_outcomes  # noqa: E402
 
 from eagle_cli.model.runner import iter_query_specs, record_path  # noqa: E402
 
@@ -70,3 +70,26 @@ def test_frame_hit_rate_counts_searched_gt_frames(tmp_path):
     # GT frames 2 (hit), 3 (IoU 1/3), 4 (no box); frame 6 is not searched
     assert frame_hit_rate(ann, out) == pytest.approx(1 / 3)
     assert frame_hit_rate(ann, out, threshold=0.3) == pytest.approx(2 / 3)
+
+
+def test_frame_outcome_hand_worked():
+    gt = [10.0, 20.0, 50.0, 50.0]  # 40 x 30, area 1200
+    assert frame_outcome(gt, gt) == "hit"
+    # 80 x 60 around it: holds all of the GT box, IoU 1200 / 4800 = 0.25
+    assert frame_outcome([-10.0, 5.0, 70.0, 65.0], gt) == "big"
+    # 16 x 12 inside it: IoU 192 / 1200 = 0.16
+    assert frame_outcome([20.0, 30.0, 36.0, 42.0], gt) == "small"
+    # shifted 20 px right: IoU 1/3, holds half of the GT box and is half inside it
+    assert frame_outcome([30.0, 20.0, 70.0, 50.0], gt) == "shifted"
+    assert frame_outcome([60.0, 20.0, 100.0, 50.0], gt) == "away"  # touches nothing (x from 60 > 50)
+    assert frame_outcome(None, gt) == "none"
+
+
+def test_frame_outcomes_share_the_searched_gt_frames(tmp_path):
+    big = [-10.0, 5.0, 70.0, 65.0]
+    exact = [10.0, 20.0, 50.0, 50.0]
+    ann, out = _write(tmp_path, [exact, None, big, exact, None])
+    # searched GT frames 2 (big), 3 (hit), 4 (no box); frame 6 lies after the query frame
+    shares = frame_outcomes(ann, out)
+    assert shares == pytest.approx({"hit": 100 / 3, "big": 100 / 3, "small": 0.0, "shifted": 0.0,
+                                    "away": 0.0, "none": 100 / 3})
