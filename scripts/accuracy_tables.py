@@ -45,6 +45,9 @@ LABELS.update({f"trained_{v}": f"trained, {label}" for v, label in _ABLATIONS})
 LABELS["previous_trained"] = "EAGLE with the model shipped before (no feature adapter)"
 
 
+FRAME_OUTCOMES = ("hit", "big", "small", "shifted", "away", "none")  # bench_predict.OUTCOMES
+
+
 def rows_by_metric(path: Path) -> dict[str, float]:
     return {r["metric"]: float(r["value"]) for r in json.loads(path.read_text())["rows"]}
 
@@ -96,6 +99,7 @@ def training_tables() -> str:
         "|---|---|---|---|---|---|---|",
     ]
     tests: list[str] = []
+    outcomes: list[str] = []
     for name, title in SETS.items():
         path = RESULTS / f"predict_{name}.json"
         if not path.is_file():
@@ -109,6 +113,13 @@ def training_tables() -> str:
                 f"| {title} | {label} | {m[f'{v}.tAP_25']:.3f} | {m[f'{v}.stAP_25']:.3f} | "
                 f"{m[f'{v}.recovery']:.1f} | {m[f'{v}.success']:.1f} | {m[f'{v}.gt_frame_hit50']:.1f} |"
             )
+        for v, label in pair:
+            if f"{v}.frames.big" in m:
+                outcomes.append(
+                    f"| {title} | {label} | "
+                    + " | ".join(f"{m[f'{v}.frames.{k}']:.1f}" for k in FRAME_OUTCOMES)
+                    + " |"
+                )
         p = "eagle_trained.vs_eagle."
         if p + "hits_diff" in m:
             tests.append(
@@ -128,6 +139,17 @@ def training_tables() -> str:
             "with training (sign p) | stAP25 change [paired bootstrap 95 %] | stIoU Wilcoxon p |",
             "|---|---|---|---|---|",
             *tests,
+        ]
+    if outcomes:
+        out += [
+            "",
+            "What each ground-truth frame's per-frame box was (% of the GT frames in the search windows): "
+            "IoU >= 0.5 (hit); holding >= 80 % of the GT box but larger (big); >= 80 % inside it but smaller "
+            "(small); overlapping otherwise (shifted); touching nothing of it (away); no box (none):",
+            "",
+            "| set | model | " + " | ".join(FRAME_OUTCOMES) + " |",
+            "|---|---|" + "---|" * len(FRAME_OUTCOMES),
+            *outcomes,
         ]
     return "\n".join(out)
 
