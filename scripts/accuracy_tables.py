@@ -45,9 +45,6 @@ LABELS.update({f"trained_{v}": f"trained, {label}" for v, label in _ABLATIONS})
 LABELS["previous_trained"] = "EAGLE with the model shipped before (no feature adapter)"
 
 
-FRAME_OUTCOMES = ("hit", "big", "small", "shifted", "away", "none")  # bench_predict.OUTCOMES
-
-
 def rows_by_metric(path: Path) -> dict[str, float]:
     return {r["metric"]: float(r["value"]) for r in json.loads(path.read_text())["rows"]}
 
@@ -100,6 +97,7 @@ def training_tables() -> str:
     ]
     tests: list[str] = []
     outcomes: list[str] = []
+    kinds: list[str] = []  # bench_predict.OUTCOMES, in the order its rows were written
     for name, title in SETS.items():
         path = RESULTS / f"predict_{name}.json"
         if not path.is_file():
@@ -114,12 +112,11 @@ def training_tables() -> str:
                 f"{m[f'{v}.recovery']:.1f} | {m[f'{v}.success']:.1f} | {m[f'{v}.gt_frame_hit50']:.1f} |"
             )
         for v, label in pair:
-            if f"{v}.frames.big" in m:
-                outcomes.append(
-                    f"| {title} | {label} | "
-                    + " | ".join(f"{m[f'{v}.frames.{k}']:.1f}" for k in FRAME_OUTCOMES)
-                    + " |"
-                )
+            mine = [k.rsplit(".", 1)[1] for k in m if k.startswith(f"{v}.frames.")]
+            kinds = kinds or mine
+            if mine:
+                cells = " | ".join(f"{m[f'{v}.frames.{k}']:.1f}" for k in kinds)
+                outcomes.append(f"| {title} | {label} | {cells} |")
         p = "eagle_trained.vs_eagle."
         if p + "hits_diff" in m:
             tests.append(
@@ -147,8 +144,8 @@ def training_tables() -> str:
             "IoU >= 0.5 (hit); holding >= 80 % of the GT box but larger (big); >= 80 % inside it but smaller "
             "(small); overlapping otherwise (shifted); touching nothing of it (away); no box (none):",
             "",
-            "| set | model | " + " | ".join(FRAME_OUTCOMES) + " |",
-            "|---|---|" + "---|" * len(FRAME_OUTCOMES),
+            "| set | model | " + " | ".join(kinds) + " |",
+            "|---|---|" + "---|" * len(kinds),
             *outcomes,
         ]
     return "\n".join(out)
