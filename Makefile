@@ -2,6 +2,7 @@
 #   make test   - create .venv if needed, install, run the test suite
 #   make demo   - create .venv if needed, install, run the main job on the bundled dataset
 #   make train-default - train the shipped EAGLE model from scratch (synth train split + real DAVIS)
+#   make train-val [SEED=0] - its recipe without the validation sequences, scored on them (a learning curve)
 #   make docs   - regenerate README.md, docs/*.md (numbers from bench/results) and docs/cli.md
 #   make bench-quick [UPDATE=1] - small benchmarks into bench/results/quick/ (UPDATE=1: the committed results)
 #   make regression-update - rerun the CI regression pipeline, rewrite its baseline and the docs that quote it
@@ -13,7 +14,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= data/demo
 
-.PHONY: setup test demo bench bench-quick lint clean-demo regression-update docs train-default
+.PHONY: setup test demo bench bench-quick lint clean-demo regression-update docs train-default train-val
 
 $(STAMP): pyproject.toml Makefile
 	@bash scripts/system_deps.sh
@@ -47,6 +48,9 @@ docs: $(STAMP)
 
 train-default: $(STAMP)
 	@bash scripts/train_default.sh data/train_default
+
+train-val: $(STAMP)
+	@SEED=$(or $(SEED),0) bash scripts/train_val.sh data/train_default
 
 regression-update: $(STAMP)
 	$(BIN)/python scripts/regression_update.py --variants

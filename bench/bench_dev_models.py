@@ -1,6 +1,7 @@
 """Trained models against the weight-free parts on the synth dev set (30 queries, seed 11), with what went
 wrong on the ground-truth frames each one missed: where training experiments are chosen (never on the
-42-query or held-out benchmarks).
+42-query or held-out benchmarks). `--dataset real_val` scores the real validation plans instead (DAVIS
+sequences that a validation run trains without, docs/training.md); `real_dev`, the real dev plans.
 
 Each MODEL is NAME=OVERRIDE[,OVERRIDE...] (config overrides; NAME= alone is the default config). Rows:
 NAME.{tAP_25, stAP_25, recovery, success, gt_frame_hit50} and NAME.frames.{hit, big, small, shifted, away,
@@ -22,14 +23,23 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 BENCH = "dev_models"
-def run(keep: Path, models: list[tuple[str, list[str]]]) -> list[dict]:
+DATASETS = ("synth_dev", "real_dev", "real_val")  # bench_predict.SETS names
+def run(keep: Path, models: list[tuple[str, list[str]]], dataset: str = "synth_dev") -> list[dict]:
     import bench_predict as bp
 
     from eagle_cli.config import EagleConfig
     from eagle_cli.model.runner import predict_vq2d
 
     keep.mkdir(parents=True, exist_ok=True)
-    ds = keep / "synth" if (keep / "synth" / "cache").is_dir() else bp.make_dataset(keep, False, "synth_dev")
+    marker = keep / "dataset.txt"  # which set the folder holds: a reused folder of another set is refused
+    if (keep / "synth" / "cache").is_dir():
+        held = marker.read_text().strip() if marker.is_file() else dataset
+        if held != dataset:
+            raise SystemExit(f"{keep} holds the {held} set, not {dataset}: use another --keep")
+        ds = keep / "synth"
+    else:
+        ds = bp.make_dataset(keep, False, dataset)
+        marker.write_text(dataset + "\n")
     ann = ds / "vq_val.json"
     rows: list[dict] = []
     for name, overrides in models:
@@ -60,7 +70,10 @@ def rows_of(name: str, overrides: list[str], ann: Path, out: Path) -> list[dict]
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--keep", required=True, type=Path, help="work folder (its synth dev set is reused)")
+    ap.add_argument("--keep", required=True, type=Path, help="work folder (its dataset is reused)")
+    ap.add_argument("--dataset", choices=DATASETS, default="synth_dev",
+                    help="synth_dev (30 synth queries), real_dev (7 real queries on training sequences) or "
+                    "real_val (6 real queries on the sequences a validation run leaves out)")
     ap.add_argument("--json", type=Path, default=None, help="write the rows here (merged by variant)")
     ap.add_argument("models", nargs="+", help="NAME=OVERRIDE[,OVERRIDE...]")
     a = ap.parse_args()
@@ -68,14 +81,15 @@ def main() -> int:
     for spec in a.models:
         name, _, ov = spec.partition("=")
         models.append((name, [o for o in ov.split(",") if o]))
-    rows = run(a.keep, models)
+    rows = run(a.keep, models, a.dataset)
     if a.json is not None:
         from eagle_cli.utils.io import atomic_write_json
 
         old = json.loads(a.json.read_text())["rows"] if a.json.is_file() else []
         names = {n for n, _ in models}
         rows = [r for r in old if r["variant"] not in names] + rows
-        atomic_write_json(a.json, {"bench": BENCH, "dataset": "synth_dev", "rows": rows}, indent=2)
+        head = json.loads(a.json.read_text()) if a.json.is_file() else {}
+        atomic_write_json(a.json, {**head, "bench": BENCH, "dataset": a.dataset, "rows": rows}, indent=2)
     return 0
 
 

@@ -80,6 +80,7 @@ SETS = {
     "ablation105": ("35", "100-150", "23"),  # >= 100 queries, for paired tests of the ablations
     "real_heldout": "heldout",  # 22 queries on DAVIS sequences no setting was tuned on
     "real_dev": "dev",  # the 7 default real plans (tuned on)
+    "real_val": "val",  # 6 plans on 3 training sequences, for models trained without them
     "synth_dev": ("10", "100-150", "11"),  # 30 queries to choose settings on (the CI gate's seed)
 }
 

@@ -238,3 +238,35 @@ def test_heldout_plans_never_touch_the_tuning_sequences(shared: Path) -> None:
     assert len({p.target for p in HELDOUT_PLANS}) == 11
     davis = {d.name for d in (shared / "data" / "real" / "davis2016").iterdir() if d.is_dir()}
     assert used | (set(DEV_SEQUENCES) - {"vot_bag"}) <= davis and len(davis) == 20
+
+
+def test_val_plans_are_training_sequences_outside_the_dev_and_heldout_plans(shared: Path) -> None:
+    """The validation plans: 6 valid plans on 3 DAVIS sequences that `eagle train --real` uses by default
+    (so a validation run must exclude them), none of them a dev-plan or held-out sequence; each target's
+    distractors are the other two, and the recorded lengths are the sequences' frame counts."""
+    from eagle_cli.config import TrainConfig
+    from eagle_cli.datasets.real_splice import (
+        DEFAULT_PLANS,
+        HELDOUT_PLANS,
+        VAL_LENGTHS,
+        VAL_PLANS,
+        VAL_SEQUENCES,
+        RealSources,
+        check_plan,
+    )
+
+    davis = shared / "data" / "real" / "davis2016"
+    sources = RealSources(shared / "data" / "real")
+    assert len(VAL_PLANS) == 6 and len({p.name for p in VAL_PLANS}) == 6
+    used = set()
+    for plan in VAL_PLANS:
+        check_plan(plan, sources)
+        seqs = {s.sequence for s in plan.segments}
+        assert len(seqs) == 2 and plan.target in seqs
+        used |= seqs
+    assert used == set(VAL_SEQUENCES) and {p.target for p in VAL_PLANS} == set(VAL_SEQUENCES)
+    others = {s.sequence for p in (*DEFAULT_PLANS, *HELDOUT_PLANS) for s in p.segments}
+    assert not used & others
+    assert not used & set(TrainConfig().heldout_sequences)  # trained on by default
+    for name, n in VAL_LENGTHS.items():
+        assert len(list((davis / name / "frames").glob("*.jpg"))) == n

@@ -105,9 +105,9 @@ HELDOUT_LENGTHS: dict[str, int] = {
 }
 
 
-def _heldout_plan(a: str, b: str, title: str) -> SplicePlan:
+def _heldout_plan(a: str, b: str, title: str, lengths: dict[str, int] = HELDOUT_LENGTHS) -> SplicePlan:
     """A shown for its first 40 %, B for its first 40 %, A to its end, then 15 more frames of B."""
-    la, lb = HELDOUT_LENGTHS[a], HELDOUT_LENGTHS[b]
+    la, lb = lengths[a], lengths[b]
     a1, b1 = round(0.4 * la), round(0.4 * lb)
     return _plan(f"{a}__{b}", title, a, b, (0, a1, la), (0, b1, min(lb, b1 + 15)))
 
@@ -131,7 +131,23 @@ HELDOUT_PLANS: tuple[SplicePlan, ...] = tuple(
     )
     for b in bs
 )
-PLAN_SETS: dict[str, tuple[SplicePlan, ...]] = {"dev": DEFAULT_PLANS, "heldout": HELDOUT_PLANS}
+
+# A validation split of the *training* sequences, for choosing training settings on real video the model
+# has not seen: the dev plans' sequences are trained on, so a trained model's dev-set number is in-sample.
+# Train with these excluded (`train.heldout_sequences` plus VAL_SEQUENCES, docs/training.md) and score on
+# the "val" plans; the held-out plans stay untouched by any choice. Each target's two distractors are the
+# other two val sequences (an animal, a car and a person: never the target's category).
+VAL_LENGTHS: dict[str, int] = {"camel": 90, "car-roundabout": 75, "breakdance": 84}
+VAL_SEQUENCES: tuple[str, ...] = tuple(VAL_LENGTHS)
+VAL_PLANS: tuple[SplicePlan, ...] = tuple(
+    _heldout_plan(a, b, t, VAL_LENGTHS)
+    for a, t in (("camel", "camel"), ("car-roundabout", "car"), ("breakdance", "person"))
+    for b in VAL_SEQUENCES
+    if b != a
+)
+PLAN_SETS: dict[str, tuple[SplicePlan, ...]] = {
+    "dev": DEFAULT_PLANS, "heldout": HELDOUT_PLANS, "val": VAL_PLANS
+}
 
 MIN_QUERY_GAP = 4  # query_frame >= track end + this (the object has been gone a while)
 # the visual crop is drawn among the frames of largest object area in the first occurrence
@@ -349,8 +365,9 @@ def build_spliced_dataset(
             None keeps each target sequence's native resolution (DAVIS 854x480, VOT 480x360).
         clips: names from `PLAN_NAMES` to build (default: all).
         overwrite: replace an existing `out_dir/vq_val.json`.
-        plan_set: "dev" (the 7 default plans, on the sequences the model was tuned on) or "heldout"
-            (22 plans on the 11 DAVIS sequences kept out of all tuning).
+        plan_set: "dev" (the 7 default plans, on the sequences the model was tuned on), "heldout"
+            (22 plans on the 11 DAVIS sequences kept out of all tuning) or "val" (6 plans on 3 training
+            sequences, for models trained without them).
     """
     repeat = fps / CLIP_FPS
     if fps <= 0 or abs(repeat - round(repeat)) > 1e-9:
