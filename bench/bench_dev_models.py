@@ -24,6 +24,8 @@ sys.path.insert(0, str(HERE))
 
 BENCH = "dev_models"
 DATASETS = ("synth_dev", "real_dev", "real_val")  # bench_predict.SETS names
+
+
 def run(keep: Path, models: list[tuple[str, list[str]]], dataset: str = "synth_dev") -> list[dict]:
     import bench_predict as bp
 
