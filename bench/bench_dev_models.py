@@ -87,10 +87,9 @@ def main() -> int:
     if a.json is not None:
         from eagle_cli.utils.io import atomic_write_json
 
-        old = json.loads(a.json.read_text())["rows"] if a.json.is_file() else []
-        names = {n for n, _ in models}
-        rows = [r for r in old if r["variant"] not in names] + rows
         head = json.loads(a.json.read_text()) if a.json.is_file() else {}
+        names = {n for n, _ in models}
+        rows = [r for r in head.get("rows", []) if r["variant"] not in names] + rows
         atomic_write_json(a.json, {**head, "bench": BENCH, "dataset": a.dataset, "rows": rows}, indent=2)
     return 0
 

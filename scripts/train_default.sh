@@ -11,15 +11,9 @@ EAGLE=.venv/bin/eagle
 DATA="$DIR/synth_train"
 CACHE="$DIR/cache_train"
 RUN="$DIR/run"
-mkdir -p "$DIR"
 start=$(date +%s)
 
-if [ ! -f "$DATA/dataset.json" ]; then
-    echo "== eagle synth: the training split (seed 101; no benchmark set uses it)"
-    $EAGLE synth --out "$DATA" --clips 12 --seed 101 --split train --masks --frames 100-160 --overwrite
-fi
-echo "== eagle preprocess"
-$EAGLE preprocess --annotations "$DATA/vq_train.json" --clips "$DATA/clips" --out "$CACHE" --workers 2
+bash scripts/train_data.sh "$DIR"
 echo "== eagle train ($ITERATIONS iterations)"
 RESUME=()
 [ -f "$RUN/checkpoint.pt" ] && RESUME=(--resume)

@@ -19,13 +19,8 @@ NAME="val_seed${SEED}_${ITERATIONS}"
 RUN="$DIR/$NAME"
 CK=()
 for k in $CHECKPOINTS; do if [ "$k" -lt "$ITERATIONS" ]; then CK+=("$k"); fi; done
-mkdir -p "$DIR"
 
-if [ ! -f "$DATA/dataset.json" ]; then
-    echo "== eagle synth: the training split (seed 101, as make train-default)"
-    .venv/bin/eagle synth --out "$DATA" --clips 12 --seed 101 --split train --masks --frames 100-160 --overwrite
-fi
-.venv/bin/eagle preprocess --annotations "$DATA/vq_train.json" --clips "$DATA/clips" --out "$CACHE" --workers 2
+bash scripts/train_data.sh "$DIR"
 HELDOUT=$($PY -c "
 from eagle_cli.config import TrainConfig
 from eagle_cli.datasets.real_splice import VAL_SEQUENCES
