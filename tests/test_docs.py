@@ -98,3 +98,43 @@ def test_readme_quick_start_runs(tmp_path, monkeypatch, capsys):
     shown = capsys.readouterr().out
     assert run_cli(["config", "show"]) == 0
     assert shown == capsys.readouterr().out
+
+
+def documented_command_lines() -> list[tuple[str, list[str]]]:
+    """(page, argv after `eagle`) of every `eagle ...` line in the bash blocks of README.md and docs/*.md,
+    continuation lines joined and trailing comments dropped."""
+    out = []
+    for page in [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]:
+        for block in re.findall(r"```bash\n(.*?)```", page.read_text(encoding="utf-8"), re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                line = re.sub(r"\s+#.*$", "", line).strip()
+                if line.startswith("eagle "):
+                    out.append((page.name, shlex.split(line)[1:]))
+    return out
+
+
+def test_documented_command_lines_use_real_commands_and_options():
+    """Each documented `eagle` line names an existing (sub)command and only options that it takes, so a
+    renamed or removed option cannot live on in a recipe."""
+    import typer
+
+    from eagle_cli.cli.main import app
+
+    root = typer.main.get_command(app)
+    lines = documented_command_lines()
+    pages = {p for p, _ in lines}
+    assert {"README.md", "scale-out.md", "ego4d.md"} <= pages, pages
+    assert any(args[:1] == ["merge"] for p, args in lines if p == "README.md")
+    bad = []
+    for page, args in lines:
+        cmd, rest = root, list(args)
+        while rest and hasattr(cmd, "commands") and rest[0] in cmd.commands:
+            cmd = cmd.commands[rest.pop(0)]
+        if hasattr(cmd, "commands"):
+            bad.append(f"{page}: eagle {' '.join(args)}: no such command")
+            continue
+        known = {o for p in cmd.params for o in (*p.opts, *p.secondary_opts)} | {"--help", "--verbose"}
+        path = " ".join(args[: len(args) - len(rest)])
+        bad += [f"{page}: eagle {path}: unknown option {tok}"
+                for tok in rest if tok.startswith("--") and tok.split("=")[0] not in known]
+    assert not bad, "\n".join(bad)
