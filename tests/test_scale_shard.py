@@ -85,6 +85,40 @@ def test_merging_shards_equals_the_unsharded_run(ds, tmp_path):
     assert out.read_bytes() == (ds / "full.json").read_bytes()
 
 
+def test_merge_takes_a_glob_of_the_parts_and_refuses_parts_of_different_configs(ds, tmp_path, capsys):
+    """`eagle merge part*.json` as a shell expands it also names each part's saved run config
+    (part0.json.config.json): those are skipped, and the merged file gets the run config an unsharded
+    run saves, byte for byte. A part predicted with another config is refused, naming both hashes."""
+    for i in range(3):
+        assert predict(ds, ds / "cache", tmp_path / f"part{i}.json", "--shard", f"{i}/3") == 0
+    given = sorted(str(p) for p in tmp_path.glob("part*.json"))
+    assert sum(p.endswith(".config.json") for p in given) == 3 and len(given) == 6
+    out = tmp_path / "merged.json"
+    args = ["--annotations", str(ds / "vq_val.json"), "--out", str(out)]
+    capsys.readouterr()
+    assert run_cli(["merge", *given, *args]) == 0
+    io = capsys.readouterr()
+    assert "skipped 3 run config file(s)" in io.err and "from 3 part file(s)" in io.out
+    assert out.read_bytes() == (ds / "full.json").read_bytes()
+    assert Path(f"{out}.config.json").read_bytes() == Path(f"{ds / 'full.json'}.config.json").read_bytes()
+    hashes = {json.loads((tmp_path / f"part{i}.json").read_text())["shard"]["config_hash"] for i in range(3)}
+    assert hashes == {json.loads(Path(f"{ds / 'full.json'}.config.json").read_text())["config_hash"]}
+    # shard 1 again, with another config
+    other = tmp_path / "other" / "part1.json"
+    assert predict(ds, ds / "cache", other, "--shard", "1/3", "--scan", "forward") == 0
+    (other_hash,) = {json.loads(other.read_text())["shard"]["config_hash"]} - hashes
+    out2 = tmp_path / "merged2.json"
+    capsys.readouterr()
+    parts = [str(tmp_path / "part0.json"), str(other), str(tmp_path / "part2.json")]
+    assert run_cli(["merge", *parts, "--annotations", str(ds / "vq_val.json"), "--out", str(out2)]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert f"{other}: shard.config_hash: expected {next(iter(hashes))}, the config of" in err
+    assert f"found {other_hash} (a run with another config)" in err and not out2.exists()
+    # a run config alone is not a part file
+    assert run_cli(["merge", f"{tmp_path / 'part0.json'}.config.json", *args, "--overwrite"]) == 2
+    assert "every file given is a run config" in capsys.readouterr().err
+
+
 def test_merge_names_a_missing_shard_and_fills_with_allow_missing(ds, tmp_path, capsys):
     ann = json.loads((ds / "vq_val.json").read_text())
     owner = shard_of_clips(ann, 3)

@@ -28,4 +28,5 @@ def merge(
 
     s = merge_parts(parts, annotations, out, allow_missing=allow_missing, overwrite=overwrite)
     filled = f", {s.missing} missing written as empty tracks" if s.missing else ""
-    typer.echo(f"wrote {s.out}: {s.queries} query sets from {s.parts} part file(s){filled}")
+    config = f", config {s.config_hash}" if s.config_hash else ""
+    typer.echo(f"wrote {s.out}: {s.queries} query sets from {s.parts} part file(s){filled}{config}")

@@ -613,7 +613,8 @@ def predict_vq2d(
     )
     preds = build_predictions(annotations, tracks, shard_set)
     if shard is not None:
-        preds["shard"] = {**shard.to_dict(), "clips": len(shard_set or ()), "queries": len(specs)}
+        preds["shard"] = {**shard.to_dict(), "clips": len(shard_set or ()), "queries": len(specs),
+                          "config_hash": chash}  # `eagle merge` refuses parts of different configs
     atomic_write_json(written, preds)
     return PredictSummary(
         written, len(specs), len(todo), reused, frames_done, seconds, cpu, chash, len(checked.skipped), shard

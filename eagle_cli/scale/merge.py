@@ -8,6 +8,11 @@ Every valid query set of the annotations must come from exactly one part: a quer
 parts, or in none, is an error that names it (and, when the parts are shards of one partition, the
 shard that is missing). `allow_missing` fills the missing ones in as the official writer does: an
 empty track, score 0.
+
+The parts must come from one config: each part's config hash (its "shard" entry, or the run config
+PRED.json.config.json saved next to it) must agree, and that run config is then saved next to the merged
+file too, as an unsharded run saves it. Run configs given among the parts (a `part_*.json` glob also
+matches `part_0.json.config.json`) are skipped with a note.
 """
 
 from __future__ import annotations
@@ -31,6 +36,28 @@ class MergeSummary:
     parts: int
     queries: int
     missing: int  # filled with empty tracks (allow_missing)
+    skipped: list[str]  # run configs (PRED.json.config.json) given among the parts, not merged
+    config_hash: str | None  # the parts' config hash, None when no part says
+
+
+def _is_run_config(path: Path, obj: Any) -> bool:
+    """The run config `eagle predict` saves next to PRED.json ({"config_hash", "config"})."""
+    return (path.name.endswith(".config.json") and isinstance(obj, dict)
+            and set(obj) == {"config_hash", "config"})
+
+
+def _config_of(path: Path, part: dict[str, Any]) -> tuple[str | None, dict | None]:
+    """(config hash, saved run config or None) of a part: the hash from its "shard" entry, else from the
+    run config saved next to it (PRED.json.config.json)."""
+    sh = part.get("shard")
+    chash = sh.get("config_hash") if isinstance(sh, dict) and isinstance(sh.get("config_hash"), str) else None
+    side = Path(f"{path}.config.json")
+    saved = read_json(side) if side.is_file() else None
+    if not _is_run_config(side, saved) or not isinstance(saved["config_hash"], str):
+        return chash, None
+    if chash is not None and saved["config_hash"] != chash:  # an older run's config: not this part's
+        return chash, None
+    return saved["config_hash"], saved
 
 
 def _part_tracks(part: dict[str, Any], src: str, problems: list[Problem]) -> dict[str, tuple[dict, str]]:
@@ -83,9 +110,15 @@ def merge_parts(
     tracks: dict[str, dict] = {}
     seen_in: dict[str, str] = {}
     shards: dict[int, set[int]] = {}  # shard count -> indices given
+    skipped: list[str] = []
+    hashes: dict[str, str] = {}  # config hash -> the first part that has it
+    saved_config: dict[str, dict] = {}  # config hash -> a run config saved next to a part
     for f in parts:
         src = str(f)
         part = read_json(Path(f))
+        if _is_run_config(Path(f), part):
+            skipped.append(src)
+            continue
         if not isinstance(part, dict):
             problems.append(Problem(src, "", "a VQ2D challenge/part file (an object)", type(part).__name__))
             continue
@@ -97,6 +130,15 @@ def merge_parts(
         sh = part.get("shard")
         if isinstance(sh, dict) and isinstance(sh.get("count"), int) and isinstance(sh.get("index"), int):
             shards.setdefault(sh["count"], set()).add(sh["index"])
+        chash, saved = _config_of(Path(f), part)
+        if chash is not None:
+            if hashes and chash not in hashes:
+                h0, f0 = next(iter(hashes.items()))
+                problems.append(Problem(src, "shard.config_hash", f"{h0}, the config of {f0} (one run's "
+                                        "parts)", f"{chash} (a run with another config)"))
+            hashes.setdefault(chash, src)
+            if saved is not None:
+                saved_config.setdefault(chash, saved)
         for key, (track, path) in _part_tracks(part, src, problems).items():
             if key not in wanted:
                 problems.append(Problem(src, path, f"a valid query set of {ann_path}",
@@ -108,6 +150,9 @@ def merge_parts(
                 continue
             seen_in[key] = src
             tracks[key] = track
+    if skipped and len(skipped) == len(parts):
+        raise InputError(f"eagle merge: every file given is a run config ({', '.join(skipped)}), not a part "
+                         "file; give the PRED.json files of the --shard runs")
     if problems:
         raise InputError(f"eagle merge: {len(problems)} problem(s) in the part files", problems)
     missing = [s for s in specs if s.key not in tracks]
@@ -118,8 +163,14 @@ def merge_parts(
     if missing:
         print(f"warning: {len(missing)} query set(s) missing from the parts, written as empty tracks "
               "(--allow-missing)", file=sys.stderr)
+    if skipped:
+        print(f"note: skipped {len(skipped)} run config file(s) given among the parts: {', '.join(skipped)}",
+              file=sys.stderr)
+    chash = next(iter(hashes), None)
+    if chash in saved_config:  # as an unsharded run saves it next to its PRED.json
+        atomic_write_json(Path(f"{out}.config.json"), saved_config[chash], indent=2)
     atomic_write_json(out, build_predictions(annotations, tracks))
-    return MergeSummary(out, len(parts), len(specs), len(missing))
+    return MergeSummary(out, len(parts) - len(skipped), len(specs), len(missing), skipped, chash)
 
 
 def _missing_message(missing: list, shards: dict[int, set[int]], annotations: dict, shard_of_clips) -> str:
