@@ -255,6 +255,7 @@ def test_sharded_predict_all_then_one_assembling_run_equal_the_unsharded_run(ds,
     assert len(parts) == 3
     assert run_cli(["merge", *parts, "--annotations", str(ds / "vq_val.json"), "--out", str(merged)]) == 0
     assert merged.read_bytes() == full2d.read_bytes()
+    assert Path(f"{merged}.config.json").read_bytes() == Path(f"{full2d}.config.json").read_bytes()
     clip_parts = sorted(Path(f"{out}.parts").glob("*.json"))
     assert [p.name for p in clip_parts] == sorted(p.name for p in Path(f"{full3d}.parts").glob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in clip_parts]

@@ -18,6 +18,7 @@ matches `part_0.json.config.json`) are skipped with a note.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,10 +49,14 @@ def _is_run_config(path: Path, obj: Any) -> bool:
 
 def _config_of(path: Path, part: dict[str, Any]) -> tuple[str | None, dict | None]:
     """(config hash, saved run config or None) of a part: the hash from its "shard" entry, else from the
-    run config saved next to it (PRED.json.config.json)."""
+    run config saved next to it (PRED.json.config.json; for a `predict all --shard` part
+    pred.shard-I-of-N.json, the shared pred.json.config.json)."""
     sh = part.get("shard")
     chash = sh.get("config_hash") if isinstance(sh, dict) and isinstance(sh.get("config_hash"), str) else None
     side = Path(f"{path}.config.json")
+    shared = re.fullmatch(r"(.+)\.shard-\d+-of-\d+(\.[^.]+)", path.name)
+    if not side.is_file() and shared:  # `predict all --shard`: its config is beside pred.json
+        side = path.with_name(f"{shared.group(1)}{shared.group(2)}.config.json")
     saved = read_json(side) if side.is_file() else None
     if not _is_run_config(side, saved) or not isinstance(saved["config_hash"], str):
         return chash, None
