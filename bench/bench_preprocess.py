@@ -110,6 +110,21 @@ def _floor_run(paths: list[str], workers: int, size: int, quality: int,
     return n, time.perf_counter() - t0, _children_cpu() + time.process_time() - c0
 
 
+def ratio_of_sums_ci(num: list[float], den: list[float], level: float = 0.95, resamples: int = 10000,
+                     seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of sum(num) / sum(den) over paired runs (num[k], den[k]): the pairs
+    are resampled together, so drift of the machine's speed that both runs of a pair share cancels."""
+    import numpy as np
+
+    a, b = np.asarray(num, float), np.asarray(den, float)
+    if a.shape != b.shape or a.size < 2:
+        raise ValueError(f"expected two equal-length lists of >= 2 paired runs, got {a.size} and {b.size}")
+    idx = np.random.default_rng(seed).integers(0, a.size, size=(resamples, a.size))
+    r = a[idx].sum(axis=1) / b[idx].sum(axis=1)
+    lo, hi = np.quantile(r, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
 def _budget(path: str, size: int, quality: int) -> dict[str, float]:
     """Milliseconds of each stage of the pipeline, one thread, in this process: per frame (decode,
     resize, blur, encode, hash of the stored JPEG, write) and per clip (opening the video, which also
@@ -259,6 +274,13 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
                          "preprocess_s": pipe})
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_wall_whole_run_mean",
                          "value": sum(floor) / sum(pipe), "unit": "x", **kw})
+            if repeats >= 2:  # how far the host's noise leaves the mean ratio uncertain
+                for name, num, den in (("wall", floor, pipe), ("cpu", floor_cpu, pipe_cpu)):
+                    lo, hi = ratio_of_sums_ci(num, den)
+                    for end, v in (("lo", lo), ("hi", hi)):
+                        rows.append({"bench": BENCH, "metric": f"ratio_to_floor_{name}_whole_run_ci95_{end}",
+                                     "value": v, "unit": "x", **kw, "method": "paired percentile bootstrap, "
+                                     "10000 resamples of the repeats"})
             # each preprocess run against the floor run just before it
             paired = sorted(f / p for f, p in zip(floor, pipe, strict=True))
             rows.append({"bench": BENCH, "metric": "ratio_to_floor_wall_whole_run_median_paired",
