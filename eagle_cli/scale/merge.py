@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from eagle_cli.config import SAVED_KEYS
 from eagle_cli.errors import InputError, Problem
 from eagle_cli.model.runner import CHALLENGE, build_predictions, iter_query_specs
 from eagle_cli.utils.io import atomic_write_json, read_json, refuse_overwrite
@@ -43,8 +44,7 @@ class MergeSummary:
 
 def _is_run_config(path: Path, obj: Any) -> bool:
     """The run config `eagle predict` saves next to PRED.json ({"config_hash", "config"})."""
-    return (path.name.endswith(".config.json") and isinstance(obj, dict)
-            and set(obj) == {"config_hash", "config"})
+    return path.name.endswith(".config.json") and isinstance(obj, dict) and set(obj) == SAVED_KEYS
 
 
 def _config_of(path: Path, part: dict[str, Any]) -> tuple[str | None, dict | None]:
