@@ -30,7 +30,7 @@ def run(keep: Path, models: list[tuple[str, list[str]]], dataset: str = "synth_d
     import bench_predict as bp
 
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import predict_vq2d
+    from eagle_cli.vq2d.run import predict_vq2d
 
     keep.mkdir(parents=True, exist_ok=True)
     marker = keep / "dataset.txt"  # which set the folder holds: a reused folder of another set is refused

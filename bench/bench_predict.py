@@ -24,6 +24,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
+from eval.iou import box_iou_xyxy  # noqa: E402  (the scorer's per-frame IoU; the repo root is on sys.path now)
+
 BENCH = "predict"
 
 # name -> config overrides (the paper's ablation switches)
@@ -126,18 +128,11 @@ def stage_ms_per_frame(out: Path) -> dict[str, float]:
     return {k: 1e3 * v / max(frames, 1) for k, v in totals.items()}
 
 
-def box_iou_xyxy(a: list[float], b: list[float]) -> float:
-    """IoU of two (x1, y1, x2, y2) boxes; 0 when the union is empty."""
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - iw * ih
-    return iw * ih / union if union > 0 else 0.0
-
-
 def gt_frame_boxes(ann: Path, out: Path) -> Iterator[tuple[str, list[float] | None, list[float]]]:
     """Per GT response-track frame in a query's search window: (QuerySpec.key, the per-frame box in the
     records of `out` (xyxy, or None), the GT box (xyxy))."""
-    from eagle_cli.model.runner import iter_query_specs, record_path
+    from eagle_cli.vq2d.queries import iter_query_specs
+    from eagle_cli.vq2d.records import record_path
 
     annotations = json.loads(ann.read_text())
     paths = {spec.key: record_path(out, spec) for spec in iter_query_specs(annotations)}
@@ -254,13 +249,16 @@ def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = 
 
 
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
-    """Challenge predictions from the per-query records of `out`, ranking `score_key` with the
-    default post-processing changed by `overrides` (the runner's own response_track step)."""
+    """Challenge predictions from the per-query records of `out`, ranking `score_key` with the default
+    post-processing changed by `overrides` (the response_track step of eagle_cli/vq2d/postprocess.py)."""
     import numpy as np
 
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import build_predictions, iter_query_specs, record_path, response_track
     from eagle_cli.preprocess.cache import ClipCache
+    from eagle_cli.vq2d.challenge import build_predictions
+    from eagle_cli.vq2d.postprocess import response_track
+    from eagle_cli.vq2d.queries import iter_query_specs
+    from eagle_cli.vq2d.records import record_path
 
     cfg = EagleConfig().with_overrides(overrides)
     annotations = json.loads(ann.read_text())
@@ -329,7 +327,9 @@ def run(
     same config hash is scored from its files, not rerun (its CPU speed then comes from the records'
     timings, and it has no wall-clock row)."""
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import config_hash, iter_query_specs, predict_vq2d
+    from eagle_cli.vq2d.queries import iter_query_specs
+    from eagle_cli.vq2d.records import config_hash
+    from eagle_cli.vq2d.run import predict_vq2d
     from eval.vq2d import evaluate_vq2d
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_predict_"))

@@ -221,7 +221,7 @@ def run_floor(quick: bool = False, clips_n: int = 50, repeats: int = 2,
     from eagle_cli.config import PreprocessConfig
     from eagle_cli.preprocess.batch import run_jobs
     from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
-    from eagle_cli.preprocess.pattern_video import vq2d_annotations_for_clips, write_pattern_video
+    from tests.pattern_video import vq2d_annotations_for_clips, write_pattern_video
 
     rows: list[dict] = []
     cfg = PreprocessConfig()
@@ -310,7 +310,7 @@ def run(quick: bool = False) -> list[dict]:
     from eagle_cli.preprocess.cache import ClipCache
     from eagle_cli.preprocess.hashing import file_hash
     from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
-    from eagle_cli.preprocess.pattern_video import vq2d_annotations_for_clips, write_pattern_video
+    from tests.pattern_video import vq2d_annotations_for_clips, write_pattern_video
 
     rows: list[dict] = []
 

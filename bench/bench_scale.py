@@ -37,7 +37,7 @@ BENCH = "scale"
 
 
 def make_dataset(root: Path, queries: int, per_clip: int, frames: int) -> Path:
-    from eagle_cli.preprocess.pattern_video import vq2d_annotations_for_clips, write_pattern_video
+    from tests.pattern_video import vq2d_annotations_for_clips, write_pattern_video
 
     clips_dir = root / "clips"
     clips_dir.mkdir(parents=True)

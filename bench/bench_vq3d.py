@@ -96,10 +96,10 @@ def make_dataset(root: Path, quick: bool) -> Path:
 
 
 def track_files(ds: Path, root: Path) -> dict[str, Path]:
-    from data_schemas.convert import annotations_to_predictions
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import predict_vq2d
     from eagle_cli.utils.io import atomic_write_json
+    from eagle_cli.vq2d.challenge import annotations_to_predictions
+    from eagle_cli.vq2d.run import predict_vq2d
 
     gt = json.loads((ds / "vq_val.json").read_text())
     perfect = root / "tracks" / "perfect.json"
@@ -120,9 +120,45 @@ def true_centres(ds: Path) -> dict[tuple[str, int, str], np.ndarray]:
     return out
 
 
+def run_variants(job, variants: dict) -> dict[str, dict]:
+    """Lift the same 2D predictions under several lifting / weighting configs (VQ3DConfig), building
+    (and aligning) each clip's geometry once with `job.cfg.vq3d` (a VQ3DJob). Nothing is written.
+
+    Returns {name: {"merged": results dict (official layout), "details": [...], "cpu_seconds": lifting
+    CPU time of this variant, "geometry_cpu_seconds": shared geometry CPU time, "queries": n}}.
+    """
+    import time
+
+    from eagle_cli.vq3d.clip_geometry import aligned_clip_geometry
+    from eagle_cli.vq3d.job import resolve_align
+    from eagle_cli.vq3d.results import merged_results, predict_query
+    from eagle_cli.vq3d.tasks import load_inputs
+
+    inp = load_inputs(job)
+    align = resolve_align(job.cfg.vq3d, job.geometry)
+    out: dict[str, dict] = {name: {"details": [], "cpu_seconds": 0.0} for name in variants}
+    geometry_cpu = 0.0
+    clips: dict[str, dict] = {}
+    for clip_uid, ctasks in inp.by_clip.items():
+        t0 = time.process_time()
+        geom, info = aligned_clip_geometry(job, clip_uid, ctasks, align)
+        geometry_cpu += time.process_time() - t0
+        clips[clip_uid] = info
+        for name, vcfg in variants.items():
+            t1 = time.process_time()
+            out[name]["details"].extend(predict_query(geom, t, vcfg) for t in ctasks)
+            out[name]["cpu_seconds"] += time.process_time() - t1
+    for res in out.values():
+        res["merged"] = merged_results(inp, job.ref_dir, res["details"])
+        res["geometry_cpu_seconds"] = geometry_cpu
+        res["queries"] = len(inp.tasks)
+        res["clips"] = clips
+    return out
+
+
 def run(quick: bool, keep: str | None = None) -> list[dict]:
     from eagle_cli.config import EagleConfig
-    from eagle_cli.vq3d.predict import VQ3DJob, run_variants
+    from eagle_cli.vq3d.job import VQ3DJob
     from eval.vq3d import evaluate_vq3d
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_vq3d_"))

@@ -4,6 +4,8 @@ validate(obj, kind, source) -> model, raising InputError with one Problem per is
 like `videos[3].clips[0].annotations[1].query_sets["2"].response_track[5].width`, expected, found).
 load(path, kind) = read_json + validate. Kinds: vq2d_annotations, vq2d_predictions, vq3d_annotations,
 vq3d_results, vq2d_vq3d_mapping.
+
+May import: eagle_cli.errors and eagle_cli.utils only.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from pydantic import Discriminator, Tag, TypeAdapter
 from typing_extensions import NotRequired, TypedDict
 
 from data_schemas._types import Bool, Int, Number, Str
-from data_schemas.vq2d import _qset_tag
+from data_schemas.vq2d import query_set_tag
 
 
 class BoxTD(TypedDict):
@@ -45,7 +45,7 @@ class InvalidQuerySetTD(TypedDict):
 
 AnyQuerySetTD = Annotated[
     Annotated[QuerySetTD, Tag("valid")] | Annotated[InvalidQuerySetTD, Tag("invalid")],
-    Discriminator(_qset_tag),
+    Discriminator(query_set_tag),
 ]
 
 

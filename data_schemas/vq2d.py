@@ -42,14 +42,16 @@ class InvalidQuerySet(Loose):
     is_valid: Literal[False]
 
 
-def _qset_tag(v: Any) -> str:
+def query_set_tag(v: Any) -> str:
+    """A query set (dict or model) -> "invalid" when is_valid is False, else "valid" (the union's tag)."""
     if isinstance(v, dict):
         return "invalid" if v.get("is_valid") is False else "valid"
     return "invalid" if getattr(v, "is_valid", True) is False else "valid"
 
 
 AnyQuerySet = Annotated[
-    Annotated[QuerySet, Tag("valid")] | Annotated[InvalidQuerySet, Tag("invalid")], Discriminator(_qset_tag)
+    Annotated[QuerySet, Tag("valid")] | Annotated[InvalidQuerySet, Tag("invalid")],
+    Discriminator(query_set_tag),
 ]
 
 

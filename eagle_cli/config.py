@@ -7,12 +7,11 @@ saved next to every prediction file for reproducibility.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from eagle_cli.errors import InputError, Problem
 
@@ -194,6 +193,7 @@ class FusionConfig(_Section):
         (0.8, 1.0, 1.25), description="template sizes tried by the check, relative to the detection's size"
     )
     verify_search: float = Field(0.5, description="check searches the box grown by this x its size per side")
+    lam: float = Field(0.6, description="lambda of P_lambda: the mean mask probability above it (s_conf)")
     checkpoint: str | None = Field(
         None,
         description="trained EAGLE weights (P, W, GLM labels, regularisations, kappa, decoder) written by "
@@ -215,9 +215,6 @@ class ScheduleConfig(_Section):
     )
     revert_window: int = Field(10, description="global s_conf = mean s_conf of the last N processed frames")
     batch_frames: int = Field(8, description="frames per backbone batch")
-    num_threads: int = Field(
-        1, description="torch CPU threads (1: the small filter convs run far faster single-threaded)"
-    )
 
 
 class PostprocessConfig(_Section):
@@ -252,7 +249,7 @@ class PostprocessConfig(_Section):
 class TemplateConfig(_Section):
     features: Literal["pixels", "backbone"] = Field(
         "pixels", description="match RGB pixels (NCC, OpenCV) or the `backbone` features (cosine, "
-        "model/feature_template.py): the template on EAGLE's own features"
+        "baselines/feature_template.py): the template on EAGLE's own features"
     )
     feature_cells: int = Field(
         8, ge=1, description="features=backbone: frame and template features are resampled so that the "
@@ -276,7 +273,8 @@ class RunnerConfig(_Section):
 
     workers: int = Field(1, ge=1, description="processes over queries (each sets torch threads to 1)")
     torch_threads: int = Field(
-        0, ge=0, description="torch threads in a single-process run (0 = torch default)"
+        1, ge=0, description="torch CPU threads of a single-process run (1: the small filter convs run far "
+        "faster single-threaded; 0 = torch default)"
     )
     feature_cache_mb: int = Field(
         2048, ge=0, description="per process: a clip's backbone features kept in memory and shared by its "
@@ -284,8 +282,37 @@ class RunnerConfig(_Section):
     )
 
 
+class ColmapConfig(_Section):
+    """Structure from motion (`--geometry colmap`, vq3d/colmap.py); `max_frames`, `track_frames` and
+    `context_frames` also pick VGGT's frames."""
+
+    max_frames: int = Field(70, description="frames per clip given to SfM")
+    track_frames: int = Field(12, description="response-track frames per query kept for SfM")
+    context_frames: int = Field(4, description="extra frames before the first track frame")
+    max_runtime_s: float = Field(180.0, description="time bound of incremental mapping per clip")
+    max_features: int = Field(4096, description="SIFT features per image")
+    matching: Literal["exhaustive", "sequential"] = Field(
+        "exhaustive", description="pairs to match: all (finds revisits; fine for <= ~60 frames) or the next N"
+    )
+    overlap: int = Field(10, description="sequential matching: pair each frame with the next N")
+    init_min_inliers: int = Field(30, description="inliers of the initial image pair")
+    init_min_tri_angle: float = Field(2.0, description="triangulation angle of the initial pair (deg)")
+    abs_pose_min_inliers: int = Field(12, description="2D-3D inliers to register a frame")
+    min_matches: int = Field(15, description="verified matches for an image pair to be used")
+    retriangulate: bool = Field(
+        True, description="re-triangulate the SfM tracks with the known poses (where frames have them) for "
+        "metric sparse depth; the SfM poses are still what the lifting uses"
+    )
+    two_view_tracks: bool = Field(True, description="keep 3D points seen in only two frames")
+    threads: int = Field(1, description="threads for SfM; 1 makes pycolmap's result reproducible")
+    image_side: int = Field(0, description="longer side of the SfM images (0 = original size)")
+    min_support: int = Field(3, description="fewest reconstructed 3D points for a sparse depth")
+    known_intrinsics: bool = Field(
+        True, description="use the geometry sidecar K (fixed) when present, else let COLMAP refine a guess"
+    )
+
+
 class VQ3DConfig(_Section):
-    lam: float = Field(0.6, description="lambda of P_lambda")
     zeta: float = Field(1.0, description="g_conf = exp(-zeta * tau)")
     min_views: int = Field(3, description="aggregate at least this many views when available")
     weighting: Literal["fw", "last", "p_av", "p_lambda", "p_max", "s_conf", "egoloc", "uniform"] = Field(
@@ -326,30 +353,7 @@ class VQ3DConfig(_Section):
     align_threshold: float = Field(0.15, description="RANSAC inlier residual (benchmark units, metres)")
     align_iterations: int = Field(1000, description="RANSAC iterations")
     align_min_pairs: int = Field(5, description="fewest camera-centre pairs accepted for an alignment")
-    colmap_max_frames: int = Field(70, description="frames per clip given to SfM")
-    colmap_track_frames: int = Field(12, description="response-track frames per query kept for SfM")
-    colmap_context_frames: int = Field(4, description="extra frames before the first track frame")
-    colmap_max_runtime_s: float = Field(180.0, description="time bound of incremental mapping per clip")
-    colmap_max_features: int = Field(4096, description="SIFT features per image")
-    colmap_matching: Literal["exhaustive", "sequential"] = Field(
-        "exhaustive", description="pairs to match: all (finds revisits; fine for <= ~60 frames) or the next N"
-    )
-    colmap_overlap: int = Field(10, description="sequential matching: pair each frame with the next N")
-    colmap_init_min_inliers: int = Field(30, description="inliers of the initial image pair")
-    colmap_init_min_tri_angle: float = Field(2.0, description="triangulation angle of the initial pair (deg)")
-    colmap_abs_pose_min_inliers: int = Field(12, description="2D-3D inliers to register a frame")
-    colmap_min_matches: int = Field(15, description="verified matches for an image pair to be used")
-    colmap_retriangulate: bool = Field(
-        True, description="re-triangulate the SfM tracks with the known poses (where frames have them) for "
-        "metric sparse depth; the SfM poses are still what the lifting uses"
-    )
-    colmap_two_view_tracks: bool = Field(True, description="keep 3D points seen in only two frames")
-    colmap_threads: int = Field(1, description="threads for SfM; 1 makes pycolmap's result reproducible")
-    colmap_image_side: int = Field(0, description="longer side of the SfM images (0 = original size)")
-    colmap_min_support: int = Field(3, description="fewest reconstructed 3D points for a sparse depth")
-    colmap_known_intrinsics: bool = Field(
-        True, description="use the geometry sidecar K (fixed) when present, else let COLMAP refine a guess"
-    )
+    colmap: ColmapConfig = ColmapConfig()
     vggt_image_size: int = Field(518, description="VGGT input width (multiple of 14)")
     vggt_max_frames: int = Field(48, description="frames per clip given to VGGT in one pass")
     ply_stride: int = Field(8, description="pixel stride when back-projecting depth maps for .ply/plots")
@@ -477,6 +481,11 @@ class EagleConfig(_Section):
     train: TrainConfig = TrainConfig()
     seed: int = 0
 
+    @model_validator(mode="before")
+    @classmethod
+    def _upgrade_legacy_keys(cls, data: Any) -> Any:
+        return upgrade_legacy_config(data)
+
     @classmethod
     def from_file(cls, path: str | Path) -> EagleConfig:
         path = Path(path)
@@ -519,7 +528,7 @@ class EagleConfig(_Section):
                 raise InputError(f"--set {item!r}: expected section.key=value")
             key, raw = item.split("=", 1)
             node = data
-            parts = key.strip().split(".")
+            parts = current_key(key.strip()).split(".")
             for p in parts[:-1]:
                 if not isinstance(node.get(p), dict):
                     raise InputError(f"--set {item!r}: unknown config section {p!r}")
@@ -532,8 +541,48 @@ class EagleConfig(_Section):
                 raise InputError(f"--set {item!r}: value is not a YAML scalar or list ({exc})") from None
         return EagleConfig.from_dict(data, source="--set")
 
-    def to_json(self) -> str:
-        return json.dumps(self.model_dump(mode="json"), indent=2)
+
+
+# keys of older config files -> where they live now (old files and `--set` lines still load)
+LEGACY_KEYS = {"vq3d.lam": "fusion.lam", "schedule.num_threads": "runner.torch_threads"}
+LEGACY_PREFIXES = {"vq3d.colmap_": "vq3d.colmap."}
+
+
+def current_key(key: str) -> str:
+    """A dotted config key, possibly of an older layout -> the key it is now ('vq3d.colmap_threads' ->
+    'vq3d.colmap.threads'); a current key is returned unchanged."""
+    if key in LEGACY_KEYS:
+        return LEGACY_KEYS[key]
+    for old, new in LEGACY_PREFIXES.items():
+        if key.startswith(old):
+            return new + key[len(old):]
+    return key
+
+
+def upgrade_legacy_config(data: Any) -> Any:
+    """A config mapping with keys of an older layout -> a copy in the current layout (a key given both
+    ways keeps its current spelling's value); anything else is returned unchanged."""
+    if not isinstance(data, dict):
+        return data
+    moves = [
+        (section, key, current_key(f"{section}.{key}"))
+        for section, body in data.items() if isinstance(body, dict)
+        for key in body
+        if current_key(f"{section}.{key}") != f"{section}.{key}"
+    ]
+    if not moves:
+        return data
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for section, key, new in moves:
+        value = out[section].pop(key)
+        *path, last = new.split(".")
+        node = out
+        for part in path:
+            node[part] = dict(node[part]) if isinstance(node.get(part), dict) else node.get(part, {})
+            node = node[part]
+        if isinstance(node, dict):
+            node.setdefault(last, value)
+    return out
 
 
 SAVED_KEYS = {"config_hash", "config"}

@@ -6,4 +6,6 @@ well-formed VQ2D files are decoded typed (eval.vq2d_decode) and scored without n
 metrics) or with it (eval.vq2d_fast, the whole report), bit for bit as the reference path. Modules stay
 light at import (eval.vq2d_pure, eval.vq2d_decode, eval.introsort, eval.pairwise_sum and eval.constants
 import no numpy) so the CLI starts fast.
+
+May import: data_schemas, eagle_cli.errors, eagle_cli.utils; nothing of the model or the pipeline.
 """

@@ -16,7 +16,8 @@ from eval.ap import AP_THRESHOLDS, average_precision
 CI_LEVEL = 0.95
 
 
-def _interval(samples: np.ndarray) -> list[float]:
+def percentile_interval(samples: np.ndarray) -> list[float]:
+    """(n,) bootstrap samples -> [lo, hi], the central CI_LEVEL percentile interval."""
     lo, hi = np.percentile(samples, [100 * (1 - CI_LEVEL) / 2, 100 * (1 + CI_LEVEL) / 2])
     return [float(lo), float(hi)]
 
@@ -62,7 +63,7 @@ def bootstrap_vq2d(report: Any, n_boot: int, seed: int = 0) -> dict[str, Any]:
         m = res.metrics(rng.integers(0, res.n, res.n))
         for k in VQ2D_BOOT_KEYS:
             out[k][b] = m[k]
-    return {"n": n_boot, "seed": seed, "ci95": {k: _interval(v) for k, v in out.items()}}
+    return {"n": n_boot, "seed": seed, "ci95": {k: percentile_interval(v) for k, v in out.items()}}
 
 
 def bootstrap_vq3d(report: Any, n_boot: int, seed: int = 0) -> dict[str, Any]:
@@ -92,5 +93,5 @@ def bootstrap_vq3d(report: Any, n_boot: int, seed: int = 0) -> dict[str, Any]:
     ci = {}
     for k, v in out.items():
         v = v[~np.isnan(v)]
-        ci[k] = _interval(v) if v.size else [float("nan"), float("nan")]
+        ci[k] = percentile_interval(v) if v.size else [float("nan"), float("nan")]
     return {"n": n_boot, "seed": seed, "ci95": ci}

@@ -26,7 +26,7 @@ def _sift_down(v: list[int], a: list[int], off: int, i: int, n: int) -> None:
     a[off + i] = tmp
 
 
-def _aheapsort(v: list[int], a: list[int], lo: int, n: int) -> None:
+def argheapsort_range(v: list[int], a: list[int], lo: int, n: int) -> None:
     """numpy's `aheapsort_` on tosort[lo:lo+n] in place (1-based sift-down on the index array)."""
     off = lo - 1  # a[lo - 1 + k] is the 1-based element k of the heap
     for l in range(n >> 1, 0, -1):
@@ -37,7 +37,7 @@ def _aheapsort(v: list[int], a: list[int], lo: int, n: int) -> None:
         _sift_down(v, a, off, 1, n)
 
 
-def _aquicksort(v: list[int], n: int) -> list[int]:
+def argquicksort_ranks(v: list[int], n: int) -> list[int]:
     """numpy 1.23 `aquicksort_` on ranks `v` -> permutation (list of n ints), ascending."""
     a = list(range(n))
     if n < 2:
@@ -48,7 +48,7 @@ def _aquicksort(v: list[int], n: int) -> list[int]:
     cdepth = (n.bit_length() - 1) * 2  # npy_get_msb(n) * 2
     while True:
         if cdepth < 0:
-            _aheapsort(v, a, pl, pr - pl + 1)
+            argheapsort_range(v, a, pl, pr - pl + 1)
         else:
             while pr - pl > SMALL_QUICKSORT:
                 pm = pl + ((pr - pl) >> 1)
@@ -107,4 +107,4 @@ def legacy_ascending(values: list) -> list[int]:
     if len(uniq) == n:
         return sorted(range(n), key=values.__getitem__)
     rank = {v: i for i, v in enumerate(sorted(uniq))}
-    return _aquicksort([rank[v] for v in values], n)
+    return argquicksort_ranks([rank[v] for v in values], n)

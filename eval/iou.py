@@ -7,6 +7,7 @@ as (a + b) - inter, and 0/0 (or x/0) reported instead of returned.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,14 @@ def _intersection(ax1, ay1, ax2, ay2, bx1, by1, bx2, by2) -> np.ndarray:
     w = np.clip(np.minimum(ax2, bx2) - np.maximum(ax1, bx1), 0, np.inf)
     h = np.clip(np.minimum(ay2, by2) - np.maximum(ay1, by1), 0, np.inf)
     return w * h
+
+
+def box_iou_xyxy(a: Sequence[float], b: Sequence[float]) -> float:
+    """IoU of two boxes (x1, y1, x2, y2), as the scorer computes a frame's IoU (the official clipped
+    intersection, signed areas, union = (a + b) - inter); 0 where the union is not positive."""
+    inter = float(_intersection(*(float(v) for v in a), *(float(v) for v in b)))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
 
 
 @dataclass

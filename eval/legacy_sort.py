@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from eval.introsort import _aheapsort, _aquicksort, legacy_ascending
+from eval.introsort import argheapsort_range, argquicksort_ranks, legacy_ascending
 
 
 def _dense_ranks(values: np.ndarray) -> list[int]:
@@ -49,7 +49,7 @@ def legacy_argsort(values: Sequence[float] | np.ndarray) -> np.ndarray:
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     if v.dtype.kind == "f" and np.isnan(v).any():
-        return np.asarray(_aquicksort(_dense_ranks(v), n), dtype=np.int64)
+        return np.asarray(argquicksort_ranks(_dense_ranks(v), n), dtype=np.int64)
     return np.asarray(legacy_ascending(v.tolist()), dtype=np.int64)  # the numpy-free scorer's code
 
 
@@ -58,7 +58,7 @@ def legacy_heapsort(values: Sequence[float] | np.ndarray) -> np.ndarray:
     ranks = _dense_ranks(np.asarray(values))
     a = list(range(len(ranks)))
     if len(a) > 1:
-        _aheapsort(ranks, a, 0, len(a))
+        argheapsort_range(ranks, a, 0, len(a))
     return np.asarray(a, dtype=np.int64)
 
 

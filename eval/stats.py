@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from eagle_cli.errors import InputError
-from eval.bootstrap import VQ2D_BOOT_KEYS, VQ2DResampler, _interval
+from eval.bootstrap import VQ2D_BOOT_KEYS, VQ2DResampler, percentile_interval
 
 CHANGE_KEYS = ("stiou", "tiou")  # "changed most" ranks queries by the stIoU difference, then tIoU
 
@@ -89,7 +89,7 @@ def paired_bootstrap(a: Any, b: Any, n_boot: int, seed: int = 0) -> dict[str, li
         ma, mb = ra.metrics(draw), rb.metrics(draw)
         for k in VQ2D_BOOT_KEYS:
             out[k][i] = mb[k] - ma[k]
-    return {k: _interval(v) for k, v in out.items()}
+    return {k: percentile_interval(v) for k, v in out.items()}
 
 
 def compare_vq2d(

@@ -50,7 +50,7 @@ def write_results(info: dict) -> None:
 
 
 def main() -> int:
-    from eagle_cli.model.learned import DEFAULT_CHECKPOINT, file_digest, read_checkpoint
+    from eagle_cli.model.checkpoint import DEFAULT_CHECKPOINT, file_digest, read_checkpoint
 
     ap = argparse.ArgumentParser()
     ap.add_argument("run", type=Path)

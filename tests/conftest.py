@@ -4,6 +4,7 @@ import os
 from pathlib import Path
 
 import pytest
+import torch
 from hypothesis import settings
 
 # CI runs the property tests with a fixed example sequence, so a red run is reproducible;
@@ -13,6 +14,10 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 REPO = Path(__file__).resolve().parents[1]
+
+# one torch thread per test process, as `eagle predict` runs (runner.torch_threads): the tests that
+# build a localizer directly then see the same numbers as the CLI
+torch.set_num_threads(1)
 
 
 def shared_dir() -> Path:

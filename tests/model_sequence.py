@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from eagle_cli.geometry.letterbox import Letterbox, make_letterbox
-from eagle_cli.model.api import QueryInput
+from eagle_cli.model.interfaces import QueryInput
 
 S = 448
 

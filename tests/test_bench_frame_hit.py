@@ -13,7 +13,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 from bench_predict import box_iou_xyxy, frame_hit_rate, frame_outcome, frame_outcomes  # noqa: E402
 
-from eagle_cli.model.runner import iter_query_specs, record_path  # noqa: E402
+from eagle_cli.vq2d.queries import iter_query_specs  # noqa: E402
+from eagle_cli.vq2d.records import record_path  # noqa: E402
 
 
 def _gt(frame: int) -> dict:

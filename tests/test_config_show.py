@@ -11,7 +11,7 @@ from eagle_cli import __version__
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
-from eagle_cli.model.provenance import weights_line
+from eagle_cli.vq2d.provenance import weights_line
 
 
 def show(capsys, *args: str) -> str:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from data_schemas.convert import annotations_to_predictions
+from eagle_cli.vq2d.challenge import annotations_to_predictions
 from eval.vq2d import evaluate_vq2d
 from tests.test_eval_vq2d_reference import files_from_case
 

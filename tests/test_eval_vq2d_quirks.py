@@ -191,8 +191,8 @@ def test_missing_prediction_scored_as_empty_track_at_score_zero():
 
 
 def test_gt_given_as_predictions_scores_perfectly_on_the_example_file():
-    from data_schemas.convert import annotations_to_predictions
     from eagle_cli.utils.io import read_json
+    from eagle_cli.vq2d.challenge import annotations_to_predictions
 
     gt = read_json("examples/vq2d_val_example.json")
     m = evaluate_vq2d(gt, annotations_to_predictions(gt)).metrics

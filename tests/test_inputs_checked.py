@@ -19,13 +19,13 @@ import pytest
 
 from eagle_cli.geometry.letterbox import points_original_to_letterbox
 from eagle_cli.preprocess.cache import ClipCache
-from eagle_cli.preprocess.pattern_video import (
+from tests.fuzz_data import TinySet, make_tiny_set, predict_2d, predict_3d, predictions_of, preprocess
+from tests.pattern_video import (
     code_cell_centres,
     read_frame_code,
     vq2d_annotations_for_clips,
     write_pattern_video,
 )
-from tests.fuzz_data import TinySet, make_tiny_set, predict_2d, predict_3d, predictions_of, preprocess
 
 
 @pytest.fixture(scope="module")

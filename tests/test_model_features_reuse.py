@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 import torch
 
+from eagle_cli.baselines.feature_template import cosine_map
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
-from eagle_cli.model.feature_template import cosine_map
 from eagle_cli.model.features import ClipFeatures, aligned_batches
-from eagle_cli.model.runner import group_by_clip, iter_query_specs, record_path
+from eagle_cli.vq2d.queries import iter_query_specs
+from eagle_cli.vq2d.records import record_path
+from eagle_cli.vq2d.workers import group_by_clip
 
 
 class Frames:
@@ -140,9 +142,9 @@ def test_queries_are_grouped_by_clip_largest_first(tiny):
 
 def test_feature_template_finds_a_pasted_crop():
     """A textured patch pasted at a known place in an otherwise different frame: the box lands on it."""
+    from eagle_cli.baselines.feature_template import FeatureTemplateLocalizer
     from eagle_cli.geometry.letterbox import make_letterbox
-    from eagle_cli.model.api import QueryInput
-    from eagle_cli.model.feature_template import FeatureTemplateLocalizer
+    from eagle_cli.model.interfaces import QueryInput
 
     rng = np.random.default_rng(0)
     s = 224

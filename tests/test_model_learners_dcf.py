@@ -6,10 +6,10 @@ import numpy as np
 import torch
 
 from eagle_cli.config import GLMConfig
-from eagle_cli.model.filters import apply_filter
-from eagle_cli.model.glm import LocalisationModel
-from eagle_cli.model.optim import steepest_descent
-from eagle_cli.model.residuals import GLMResidual
+from eagle_cli.model.learners.filters import apply_filter
+from eagle_cli.model.learners.residuals import GLMResidual
+from eagle_cli.model.learners.steepest_descent import steepest_descent
+from eagle_cli.model.memories.glm import LocalisationModel
 
 DT = torch.float64
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from eagle_cli.model.fusion import candidate_peaks, mask_from_probability, weight_free_fusion
-from eagle_cli.model.label_encoder import (
-    LearnedWeightEncoder,
+from eagle_cli.model.memories.label_encoder import (
+    LearnedMaskEncoder,
     WeightFreeLabelEncoder,
     WeightFreeWeightEncoder,
 )
@@ -38,7 +38,7 @@ def test_weight_free_class_balance() -> None:
 
 
 def test_learned_weight_encoder_starts_at_one() -> None:
-    w = LearnedWeightEncoder(16)(torch.rand(2, 1, 7, 7))
+    w = LearnedMaskEncoder(16, role="weight")(torch.rand(2, 1, 7, 7))
     assert torch.allclose(w, torch.ones_like(w))
 
 

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from eagle_cli.config import AMMConfig, GLMConfig
-from eagle_cli.model.amm import AppearanceModel
-from eagle_cli.model.glm import LocalisationModel
-from eagle_cli.model.memory import MemoryBank, admits, choose_sample_crop, mask_bbox, mask_centroid
+from eagle_cli.model.memories.amm import AppearanceModel
+from eagle_cli.model.memories.bank import MemoryBank, admits, choose_sample_crop, mask_bbox, mask_centroid
+from eagle_cli.model.memories.glm import LocalisationModel
 
 FULL = (0.0, 0.0, 448.0, 448.0)
 

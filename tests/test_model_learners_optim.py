@@ -11,9 +11,14 @@ import numpy as np
 import pytest
 import torch
 
-from eagle_cli.model.filters import apply_feat_transpose, apply_filter
-from eagle_cli.model.optim import AutogradResidual, loss_value, steepest_descent, steepest_descent_step
-from eagle_cli.model.residuals import AMMResidual, GLMResidual
+from eagle_cli.model.learners.filters import apply_feat_transpose, apply_filter
+from eagle_cli.model.learners.residuals import AMMResidual, GLMResidual
+from eagle_cli.model.learners.steepest_descent import (
+    AutogradResidual,
+    loss_value,
+    steepest_descent,
+    steepest_descent_step,
+)
 
 DT = torch.float64
 

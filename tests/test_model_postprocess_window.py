@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from eagle_cli.config import PostprocessConfig
-from eagle_cli.model.postprocess import fill_window_boxes, local_maxima, median_smooth, select_response_window
+from eagle_cli.vq2d.postprocess import fill_window_boxes, local_maxima, median_smooth, select_response_window
 
 RAW = PostprocessConfig(median_window=1)  # isolates the peak / window rules from the filter
 

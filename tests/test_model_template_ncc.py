@@ -7,11 +7,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from eagle_cli.baselines.template import TemplateLocalizer
 from eagle_cli.config import EagleConfig
 from eagle_cli.geometry.letterbox import Letterbox, make_letterbox
-from eagle_cli.model.api import QueryInput
-from eagle_cli.model.postprocess import select_response_window
-from eagle_cli.model.template import TemplateLocalizer
+from eagle_cli.model.interfaces import QueryInput
+from eagle_cli.vq2d.postprocess import select_response_window
 
 S = 448
 
@@ -116,7 +116,7 @@ def test_tiny_crop_still_matches_at_a_legal_size():
 
 
 def test_ncc_to_score_hand_checked():
-    from eagle_cli.model.template import ncc_to_score
+    from eagle_cli.baselines.template import ncc_to_score
 
     assert ncc_to_score(0.75, 0.5) == 0.5
     assert ncc_to_score(0.4, 0.5) == 0.0

@@ -8,7 +8,7 @@ import torch
 
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.fusion import FrameOutput
-from eagle_cli.model.tracker import EagleLocalizer, is_update_frame
+from eagle_cli.model.localizer import EagleLocalizer, is_update_frame
 from tests.model_sequence import make_query, make_sequence
 
 
@@ -124,7 +124,8 @@ def test_query_augmentation_fills_the_permanent_part() -> None:
 
 def test_a_trained_checkpoint_drives_the_localizer_and_none_is_weight_free(tmp_path) -> None:
     from eagle_cli.errors import InputError
-    from eagle_cli.model.learned import EagleWeights, checkpoint_payload, save_checkpoint
+    from eagle_cli.model.checkpoint import checkpoint_payload, save_checkpoint
+    from eagle_cli.model.learned import EagleWeights
 
     d = 16
     base = EagleConfig().with_overrides(["amm.n_augment=0"])

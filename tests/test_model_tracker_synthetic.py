@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from eagle_cli.config import EagleConfig
-from eagle_cli.model.tracker import EagleLocalizer
+from eagle_cli.model.localizer import EagleLocalizer
 from tests.model_sequence import box_iou, make_query, make_sequence
 
 
@@ -46,7 +46,7 @@ def test_a_scan_without_any_box_is_rescanned_with_the_lower_floor(monkeypatch) -
     """A query whose calibrated GLM map is 0 everywhere at a 0.4 floor (forced here) gets no box in any
     frame; the rescan at `glm.rescan_floor` finds the object, and turning it off keeps the empty answer.
     The floor shapes the weight-free fusion only (the trained decoder reads the raw map): checkpoint none."""
-    from eagle_cli.model import glm
+    from eagle_cli.model.memories import glm
 
     real = glm.LocalisationModel.calibrate
 

@@ -105,7 +105,7 @@ def test_plot_writes_score_curves_and_overlays(pipeline, tmp_path):
     for png in scores:
         img = cv2.imread(str(png))
         assert img is not None and img.shape[0] > 100 and img.std() > 5  # a real picture, not blank
-    from eagle_cli.model.visualize import TILE
+    from eagle_cli.vq2d.plots import TILE
 
     for png in pics.glob("*_track.png"):  # a legend bar over tiles: the visual crop, then the frames
         img = cv2.imread(str(png))

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 
 from eagle_cli.geometry.letterbox import make_letterbox
-from eagle_cli.model.visualize import TILE, no_detection_reason, plot_score_curve, score_label, track_overlay
 from eagle_cli.utils import quiet
+from eagle_cli.vq2d.plots import TILE, no_detection_reason, plot_score_curve, score_label, track_overlay
 from eagle_cli.vq3d.visualize import query_name
 
 

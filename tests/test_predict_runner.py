@@ -14,16 +14,11 @@ from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
 from eagle_cli.geometry.letterbox import make_letterbox
 from eagle_cli.inputs import Interrupted
-from eagle_cli.model.api import LocalizationResult
-from eagle_cli.model.runner import (
-    QuerySpec,
-    boxes_to_challenge_ints,
-    config_hash,
-    iter_query_specs,
-    make_record,
-    predict_vq2d,
-    record_path,
-)
+from eagle_cli.model.interfaces import LocalizationResult
+from eagle_cli.vq2d.challenge import boxes_to_challenge_ints
+from eagle_cli.vq2d.queries import QuerySpec, iter_query_specs
+from eagle_cli.vq2d.records import config_hash, make_record, record_path
+from eagle_cli.vq2d.run import predict_vq2d
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ import pytest
 from eagle_cli.cli.main import run_cli
 from eagle_cli.errors import InputError
 from eagle_cli.preprocess.cache import ClipCache
-from eagle_cli.preprocess.pattern_video import vq2d_annotations_for_clips, write_pattern_video
+from tests.pattern_video import vq2d_annotations_for_clips, write_pattern_video
 
 W, H = 128, 72
 

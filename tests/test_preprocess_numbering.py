@@ -14,7 +14,7 @@ import pytest
 from eagle_cli.cli.main import run_cli
 from eagle_cli.geometry.letterbox import points_original_to_letterbox
 from eagle_cli.preprocess.cache import ClipCache
-from eagle_cli.preprocess.pattern_video import (
+from tests.pattern_video import (
     code_cell_centres,
     read_frame_code,
     vq2d_annotations_for_clips,

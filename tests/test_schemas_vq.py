@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 import data_schemas as ds
-from data_schemas.convert import annotations_to_predictions
 from eagle_cli.errors import InputError
+from eagle_cli.vq2d.challenge import annotations_to_predictions
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 

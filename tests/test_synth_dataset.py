@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import data_schemas
-from data_schemas.convert import annotations_to_predictions
 from eagle_cli.cli.main import run_cli
 from eagle_cli.synth.generate import generate_dataset
 from eagle_cli.synth.video import read_clip_frames
+from eagle_cli.vq2d.challenge import annotations_to_predictions
 from eagle_cli.vq3d.ground_truth import add_ground_truth_vectors
 from tests.synth_fixtures import TINY, box_corners, make_tiny, ray_box_depth
 

@@ -13,20 +13,19 @@ import torch
 
 from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
-from eagle_cli.model.filters import apply_filter
-from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
-from eagle_cli.model.learned import (
+from eagle_cli.model.checkpoint import (
     DEFAULT_CHECKPOINT,
     FORMAT_VERSION,
-    DistanceLabelEncoder,
-    EagleWeights,
     checkpoint_payload,
     load_weights,
     read_checkpoint,
     save_checkpoint,
 )
-from eagle_cli.model.optim import steepest_descent, steepest_descent_unrolled
-from eagle_cli.model.residuals import AMMResidual, GLMResidual
+from eagle_cli.model.learned import DistanceLabelEncoder, EagleWeights
+from eagle_cli.model.learners.filters import apply_filter
+from eagle_cli.model.learners.residuals import AMMResidual, GLMResidual
+from eagle_cli.model.learners.steepest_descent import steepest_descent, steepest_descent_unrolled
+from eagle_cli.model.memories.label_encoder import LearnedMaskEncoder
 from eagle_cli.train.data import TrainSequence, sample_episode
 from eagle_cli.train.losses import hinge_tracking_loss, lovasz_hinge
 from tests.model_sequence import make_sequence
@@ -134,8 +133,8 @@ def test_gradients_reach_p_w_and_delta_through_the_amm_iterations() -> None:
     mask = (torch.rand(3, 1, 7, 7) > 0.6).to(dt)
     test = torch.randn(1, 4, 9, 9, dtype=dt)
     probe = torch.randn(1, 6, 9, 9, dtype=dt)
-    p_enc = LearnedLabelEncoder(6).to(dt)
-    w_enc = LearnedWeightEncoder(6).to(dt)
+    p_enc = LearnedMaskEncoder(6, role="label").to(dt)
+    w_enc = LearnedMaskEncoder(6, role="weight").to(dt)
     with torch.no_grad():  # move W off its constant start so that all of it is in play
         w_enc.net[-1].weight.normal_(0, 0.1)
     log_delta = torch.tensor(np.log(0.05), dtype=dt, requires_grad=True)
@@ -240,12 +239,12 @@ def test_episodes_are_a_function_of_seed_and_iteration() -> None:
 
 
 def test_a_few_iterations_on_one_episode_lower_its_loss_and_every_part_gets_gradient() -> None:
-    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.model.localizer import EagleLocalizer
     from eagle_cli.train.episode import FeatureStore, episode_loss
-    from eagle_cli.train.trainer import _config_for_training
+    from eagle_cli.train.trainer import config_for_training
 
     cfg = _tiny_cfg(**{"fusion.checkpoint": "none"})
-    tcfg = _config_for_training(cfg)
+    tcfg = config_for_training(cfg)
     seq = _ArraySequence(3)
     ep = sample_episode([seq], [], cfg.train, 0)
     torch.manual_seed(0)
@@ -280,12 +279,12 @@ def test_a_few_iterations_on_one_episode_lower_its_loss_and_every_part_gets_grad
 
 
 def test_a_step_of_b_episodes_has_the_mean_gradient_of_its_episodes() -> None:
-    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.model.localizer import EagleLocalizer
     from eagle_cli.train.episode import FeatureStore, episode_loss
-    from eagle_cli.train.trainer import _config_for_training, _step_losses
+    from eagle_cli.train.trainer import config_for_training, step_losses
 
     cfg = _tiny_cfg(**{"fusion.checkpoint": "none", "train.episodes_per_step": 2})
-    tcfg = _config_for_training(cfg)
+    tcfg = config_for_training(cfg)
     seqs = [_ArraySequence(4), _ArraySequence(5)]
     torch.manual_seed(0)
     weights = EagleWeights(cfg)
@@ -305,7 +304,7 @@ def test_a_step_of_b_episodes_has_the_mean_gradient_of_its_episodes() -> None:
         single.append(grads())
         single_loss.append(float(out["loss"].detach()))
     weights.zero_grad(set_to_none=True)
-    got = _step_losses(loc, seqs, [], tcfg, store, 1)
+    got = step_losses(loc, seqs, [], tcfg, store, 1)
     step = grads()
     assert got["loss"] == pytest.approx(sum(single_loss) / 2, rel=1e-12)
     assert step.keys() == single[0].keys() | single[1].keys() and step
@@ -370,7 +369,7 @@ def test_the_feature_adapter_starts_at_the_identity_learns_and_round_trips(tmp_p
     saved = read_checkpoint(tmp_path / "run" / MODEL)["state_dict"]
     assert torch.equal(saved["adapter.weight"], w)
     # the loaded adapter is what the localizer applies to the features
-    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.model.localizer import EagleLocalizer
 
     loc = EagleLocalizer(cfg.with_overrides(["fusion.checkpoint=none"]))
     loc.attach_weights(back)
@@ -382,12 +381,12 @@ def test_the_feature_adapter_starts_at_the_identity_learns_and_round_trips(tmp_p
 def test_with_learned_weights_the_glm_at_inference_is_the_unrolled_filter_it_was_trained_with() -> None:
     """The hinge residual's Gauss-Newton step can raise the loss (the weight-free GLM then halves it or
     stops); training never backtracks, so inference with learned weights must take the same steps."""
-    from eagle_cli.model.tracker import EagleLocalizer
-    from eagle_cli.train.episode import _query_of
+    from eagle_cli.model.localizer import EagleLocalizer
+    from eagle_cli.train.episode import query_of
 
     cfg = _tiny_cfg(**{"fusion.checkpoint": "none", "train.feature_adapter": "true"})
     seq = _ArraySequence(6)
-    query, mask0 = _query_of(seq, 0)
+    query, mask0 = query_of(seq, 0)
     torch.manual_seed(1)
     weights = EagleWeights(cfg, adapter_channels=32)
     with torch.no_grad():  # an adapter with a bias: every cell gains a common part (what broke inference)
@@ -405,12 +404,49 @@ def test_with_learned_weights_the_glm_at_inference_is_the_unrolled_filter_it_was
     assert all(b <= a for a, b in zip(losses, losses[1:], strict=False))
 
 
+def test_training_and_inference_share_the_localizers_step() -> None:
+    """The episode runs the localizer's own per-frame pass: `initialize` with an explicit mask equals the
+    mask cut by `initial_mask_fn`, `step` under no_grad is what `track` reads, and with differentiable
+    weights it carries the gradient and the GLM hands out its unrolled iterates' scores."""
+    from eagle_cli.model.localizer import EagleLocalizer
+    from eagle_cli.train.episode import query_of
+
+    cfg = _tiny_cfg(**{"fusion.checkpoint": "none"})
+    seq = _ArraySequence(6)
+    query, mask0 = query_of(seq, 0)
+    torch.manual_seed(1)
+    weights = EagleWeights(cfg)
+    by_fn = EagleLocalizer(cfg, initial_mask_fn=lambda *_: mask0)
+    by_fn.attach_weights(weights)
+    loc = EagleLocalizer(cfg)
+    loc.attach_weights(weights)
+    assert torch.equal(by_fn.initialize(query).glm.c, loc.initialize(query, initial_mask=mask0).glm.c)
+    raw = loc.features(seq.frames([3]))
+    with torch.no_grad():
+        feat = loc.memory_features(raw)
+        fs = loc.step(feat)
+    assert fs.logits is not None and torch.equal(fs.p, torch.sigmoid(fs.logits))
+    loc.debug = []
+    loc.track(feat, {})
+    assert loc.debug[0]["p_max"] == float(fs.p[0].max())
+    assert list(loc.state.glm.iterate_scores(feat)) == []  # not differentiable: no iterates kept
+    loc.attach_weights(weights, differentiable=True)
+    st = loc.initialize(query, initial_mask=mask0)
+    feat = loc.memory_features(raw)
+    fs = loc.step(feat, scales=(1.0,))
+    assert fs.p.requires_grad
+    scores = list(st.glm.iterate_scores(feat))
+    assert len(scores) == cfg.glm.n_init and all(s.requires_grad for s in scores)
+    (fs.logits.sum() + scores[-1].sum()).backward()
+    assert float(weights.log_reg_lambda.grad.abs()) > 0
+
+
 # -- checkpoint format ---------------------------------------------------------------------------
 
 
 def test_the_untrained_residual_model_is_the_weight_free_fusion_and_class_balance() -> None:
     from eagle_cli.model.fusion import RESIDUAL_EPS, weight_free_fusion
-    from eagle_cli.model.label_encoder import WeightFreeWeightEncoder
+    from eagle_cli.model.memories.label_encoder import WeightFreeWeightEncoder
 
     cfg = EagleConfig()
     torch.manual_seed(5)

@@ -60,13 +60,13 @@ def test_lift_matches_hand_computation() -> None:
 
 
 def test_fw_weights_match_hand_computation() -> None:
-    lam, zeta = 0.6, 1.5
+    zeta = 1.5
     taus = [0.0, 0.5, 1.0]
     g = _geometry(3, unc=taus)
     stats = [(0.8, 0.9, 1.0), (0.6, 0.7, 0.95), (0.9, 0.9, 0.9)]
     uvs = [(32.0, 24.0), (37.0, 24.0), (27.0, 29.0)]
     obs = [ViewObservation(i, np.array(uvs[i]), None, 0.5, *stats[i]) for i in range(3)]
-    agg = aggregate_views(g, obs, _cfg(lam=lam, zeta=zeta), weighting="fw")
+    agg = aggregate_views(g, obs, _cfg(zeta=zeta), weighting="fw")
     s = [sum(t) / 3 for t in stats]
     gc = [math.exp(-zeta * t) for t in taus]
     w = np.array([s[i] * gc[i] for i in range(3)])
@@ -82,7 +82,7 @@ def test_fw_weights_match_hand_computation() -> None:
         ("s_conf", s),
         ("uniform", [1, 1, 1]),
     ):
-        a = aggregate_views(g, obs, _cfg(lam=lam, zeta=zeta), weighting=mode)
+        a = aggregate_views(g, obs, _cfg(zeta=zeta), weighting=mode)
         assert np.allclose([v.weight for v in a.views], np.array(raw) / np.sum(raw)), mode
     last = aggregate_views(g, obs, _cfg(), weighting="last")
     assert np.allclose(last.point_world, pts[2]) and [v.used for v in last.views] == [False, False, True]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from eagle_cli.config import VQ3DConfig
+from eagle_cli.config import ColmapConfig, VQ3DConfig
 from eagle_cli.geometry.camera import camera_center, camera_to_world, unproject_pixels
 from eagle_cli.vq3d.colmap import merge_aligned_models, run_sfm, select_sfm_frames
 from eagle_cli.vq3d.geometry import align_geometry
@@ -24,7 +24,7 @@ def sequence() -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarra
 @pytest.fixture(scope="module")
 def models(sequence):
     poses, frames = sequence
-    cfg = VQ3DConfig(colmap_max_features=2048)
+    cfg = VQ3DConfig(colmap={'max_features': 2048})
     return run_sfm([f[0] for f in frames], list(range(N)), (320, 240), K, cfg, clip_uid="render")
 
 
@@ -50,7 +50,7 @@ def test_sfm_registers_and_matches_truth_after_sim3(sequence, models) -> None:
 
 def test_sparse_depth_lifts_the_cube(sequence, models) -> None:
     poses, frames = sequence
-    cfg = VQ3DConfig(colmap_max_features=2048, align_min_pairs=5)
+    cfg = VQ3DConfig(colmap={'max_features': 2048}, align_min_pairs=5)
     merged = merge_aligned_models(models, poses, np.ones(N, bool), "poses", cfg)
     assert merged.info["aligned"] and merged.valid.sum() >= N - 2
     rel = []
@@ -69,12 +69,12 @@ def test_sparse_depth_lifts_the_cube(sequence, models) -> None:
 
 
 def test_frame_selection_covers_tracks_and_query_frames() -> None:
-    cfg = VQ3DConfig(colmap_max_frames=20, colmap_track_frames=5, colmap_context_frames=2)
+    cfg = ColmapConfig(max_frames=20, track_frames=5, context_frames=2)
     sel = select_sfm_frames(300, [(list(range(100, 140)), 180), (list(range(10, 13)), 60)], cfg)
     assert len(sel) == 20 and sel == sorted(set(sel))
     assert {180, 60, 100, 139, 10, 11, 12, 8, 9, 98, 99} <= set(sel)
     assert min(sel) == 8 and max(sel) == 180
     # over budget: query frames are always kept
-    tight = VQ3DConfig(colmap_max_frames=4, colmap_track_frames=5, colmap_context_frames=0)
+    tight = ColmapConfig(max_frames=4, track_frames=5, context_frames=0)
     sel2 = select_sfm_frames(300, [(list(range(100, 140)), 180), (list(range(10, 13)), 60)], tight)
     assert {60, 180} <= set(sel2) and len(sel2) == 4

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from data_schemas import validate
-from data_schemas.convert import annotations_to_predictions
 from eagle_cli.cli.main import run_cli
 from eagle_cli.synth.generate import generate_dataset
+from eagle_cli.vq2d.challenge import annotations_to_predictions
 from eval.vq3d import evaluate_vq3d
 
 

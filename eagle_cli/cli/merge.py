@@ -1,4 +1,4 @@
-"""`eagle merge` (thin: parse arguments, call eagle_cli.scale.merge)."""
+"""`eagle merge` (thin: parse arguments, call eagle_cli.vq2d.merge)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def merge(
     overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --out")] = False,
 ) -> None:
     """Assemble shard part files into the complete, ordered VQ2D challenge file."""
-    from eagle_cli.scale.merge import merge_parts
+    from eagle_cli.vq2d.merge import merge_parts
 
     s = merge_parts(parts, annotations, out, allow_missing=allow_missing, overwrite=overwrite)
     filled = f", {s.missing} missing written as empty tracks" if s.missing else ""

@@ -24,8 +24,8 @@ def plot_vq2d_cmd(
 ) -> None:
     """Per query: the score curve with GT / predicted intervals, and a strip of frames with both boxes."""
     from eagle_cli.errors import InputError
-    from eagle_cli.model.runner import queries_dir
-    from eagle_cli.model.visualize import plot_predictions
+    from eagle_cli.vq2d.plots import plot_predictions
+    from eagle_cli.vq2d.records import queries_dir
 
     if not queries_dir(pred).is_dir():
         raise InputError(f"{queries_dir(pred)}: no per-query records (run `eagle predict vq2d --out {pred}`)")

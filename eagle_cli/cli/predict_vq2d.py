@@ -1,4 +1,4 @@
-"""`eagle predict vq2d` (thin: parse arguments, build the config, call eagle_cli.model.runner)."""
+"""`eagle predict vq2d` (thin: parse arguments, build the config, call eagle_cli.vq2d.run)."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def predict_vq2d_cmd(
     """Localize every valid visual query: resumable per-query records + a challenge-format file."""
     from eagle_cli import inputs
     from eagle_cli.config import EagleConfig
-    from eagle_cli.model.runner import predict_vq2d
+    from eagle_cli.vq2d.run import predict_vq2d
 
     problems = (
         inputs.check_int("--workers", workers, 1)
@@ -103,7 +103,7 @@ def predict_vq2d_cmd(
         if backbone == "pixels":
             data["backbone"]["name"] = cfg.backbone.name
     cfg = EagleConfig.from_dict(data, source="command line")
-    from eagle_cli.model.provenance import weights_line
+    from eagle_cli.vq2d.provenance import weights_line
 
     with inputs.second_interrupt_exits():
         s = predict_vq2d(annotations, cache, out, cfg, overwrite=overwrite, limit=limit,

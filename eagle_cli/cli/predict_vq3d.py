@@ -11,7 +11,7 @@ from eagle_cli.cli.scale_options import CpusOpt, ExecutorOpt, GpusOpt, RayAddres
 from eagle_cli.config import VQ3DConfig
 
 if TYPE_CHECKING:
-    from eagle_cli.model.runner import PredictSummary
+    from eagle_cli.vq2d.run import PredictSummary
 
 
 def _choices(key: str) -> str:
@@ -100,7 +100,8 @@ def predict_vq3d(
 
     from eagle_cli.errors import InputError
     from eagle_cli.inputs import raise_problems
-    from eagle_cli.vq3d.predict import VQ3DJob, check_inputs_exist, run_vq3d
+    from eagle_cli.vq3d.job import VQ3DJob, check_inputs_exist
+    from eagle_cli.vq3d.predict import run_vq3d
 
     shard_, exec_opts, scale_problems = parse_scale(
         shard, executor, ray_address, cpus_per_task, gpus_per_task
@@ -144,7 +145,7 @@ def predict_vq3d(
         executor=exec_opts,
     )
     from eagle_cli.inputs import second_interrupt_exits
-    from eagle_cli.model.provenance import geometry_line
+    from eagle_cli.vq3d.provenance import geometry_line
 
     typer.echo(geometry_line(geometry, vggt_weights), err=True)
     with second_interrupt_exits():
@@ -200,10 +201,11 @@ def predict_all(
     from rich.console import Console
 
     from eagle_cli.inputs import raise_problems, second_interrupt_exits
-    from eagle_cli.model.provenance import geometry_source, weights_line
     from eagle_cli.scale.shard import shard_file_name
-    from eagle_cli.vq3d.predict import VQ3DJob
+    from eagle_cli.vq2d.provenance import weights_line
+    from eagle_cli.vq3d.job import VQ3DJob
     from eagle_cli.vq3d.predict_all import predict_all as run_all
+    from eagle_cli.vq3d.provenance import geometry_source
 
     shard_, exec_opts, scale_problems = parse_scale(
         shard, executor, ray_address, cpus_per_task, gpus_per_task

@@ -99,10 +99,6 @@ def depth_map_to_points(depth: np.ndarray, K: np.ndarray, stride: int = 1) -> tu
     return unproject_pixels(u, v, z[keep], K), np.stack([u, v], axis=-1)
 
 
-def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-
-
 def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
     """Intrinsics of the same camera after resizing the image by (sx, sy) (pixel-corner convention,
     so the principal point scales with the image and no half-pixel shift is needed)."""
@@ -155,15 +151,3 @@ def look_at_c2w(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0,
     T[:3, 3] = eye
     return T
 
-
-def is_rigid(T: np.ndarray, atol: float = 1e-6) -> bool:
-    """True if the 4x4 matrix has an orthonormal, det +1 rotation block and a [0,0,0,1] last row."""
-    T = np.asarray(T, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        return False
-    R = T[:3, :3]
-    return (
-        np.allclose(R.T @ R, np.eye(3), atol=atol)
-        and abs(np.linalg.det(R) - 1) < atol
-        and np.allclose(T[3], [0, 0, 0, 1], atol=atol)
-    )

@@ -102,8 +102,3 @@ def boxes_xywh_to_xyxy(boxes: np.ndarray) -> np.ndarray:
     b = np.asarray(boxes, dtype=np.float64)
     return np.concatenate([b[..., 0:2], b[..., 0:2] + b[..., 2:4]], axis=-1)
 
-
-def boxes_xyxy_to_xywh(boxes: np.ndarray) -> np.ndarray:
-    """(..., 4) x1, y1, x2, y2 -> x, y, w, h."""
-    b = np.asarray(boxes, dtype=np.float64)
-    return np.concatenate([b[..., 0:2], b[..., 2:4] - b[..., 0:2]], axis=-1)

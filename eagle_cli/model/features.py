@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from eagle_cli.model.api import Backbone, FrameSource
+from eagle_cli.model.interfaces import Backbone, FrameSource
 from eagle_cli.utils.lru import TensorLRU
 
 

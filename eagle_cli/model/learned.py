@@ -1,8 +1,9 @@
-"""EAGLE's learned parts in one module, and the checkpoint file that holds them.
+"""EAGLE's learned parts as torch modules (their checkpoint file: `checkpoint.py`).
 
 `EagleWeights` groups what `eagle train` learns on top of the frozen backbone:
 
-- `label_encoder` P and `weight_encoder` W of the AMM (`label_encoder.py`, LWL style, D = amm.label_dim);
+- `label_encoder` P and `weight_encoder` W of the AMM (`memories/label_encoder.py`: one conv net,
+  `LearnedMaskEncoder`, used twice; LWL style, D = amm.label_dim);
 - `fusion`: kappa (conv-bn-relu on the GLM map, 1 -> D) and the decoder D (D -> 1 logits) (`fusion.py`);
 - `glm_label`: the GLM's label y(d) and spatial weight sw(d) as functions of the distance d (canonical
   cells) to the target centre, piecewise linear over `bins` bins (DiMP's distance-binned label encoders),
@@ -10,36 +11,19 @@
 - the steepest-descent regularisations delta (AMM) and lambda (GLM), as log-parameters;
 - optionally (`train.feature_adapter`) `adapter`: a residual 1x1 conv on the normalised backbone features
   that both memories read, starting at the identity.
-
-Checkpoint file (torch, read with ``weights_only=True``): a dict with ``format`` = FORMAT_NAME,
-``format_version`` (3: with the feature adapter, what training writes by default; 2: the residual fusion and
-W without it; 1: the direct form), ``backbone``
-{name, taps, channels}, ``config`` (the full EagleConfig that trained it), ``state_dict``, and, for
-training runs, ``train`` (iteration, optimiser state). A newer format version or a backbone other than
-the one configured fails with an InputError naming the file.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
-from typing import Any
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from eagle_cli.config import EagleConfig
-from eagle_cli.errors import InputError
 from eagle_cli.model.fusion import LearnedFusion
-from eagle_cli.model.label_encoder import LearnedLabelEncoder, LearnedWeightEncoder
-
-FORMAT_NAME = "eagle-vq-checkpoint"
-# 3: + the feature adapter (an older eagle-vq must refuse it, not misread it); 2: residual fusion and W;
-# 1: the direct form; all still read
-FORMAT_VERSION = 3
-DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "eagle_default.pt"
+from eagle_cli.model.memories.label_encoder import LearnedMaskEncoder
 
 
 class DistanceLabelEncoder(nn.Module):
@@ -106,8 +90,8 @@ class EagleWeights(nn.Module):
         d = cfg.amm.label_dim
         g = cfg.glm
         self.residual = residual
-        self.label_encoder = LearnedLabelEncoder(d)
-        self.weight_encoder = LearnedWeightEncoder(d, residual=residual)
+        self.label_encoder = LearnedMaskEncoder(d, role="label")
+        self.weight_encoder = LearnedMaskEncoder(d, role="weight", residual=residual)
         self.fusion = LearnedFusion(d, residual=residual)
         self.glm_label = DistanceLabelEncoder(
             bins=12,
@@ -135,7 +119,7 @@ class EagleWeights(nn.Module):
         """Start at (residual form) or near (direct form) the weight-free model, so that short CPU runs
         refine a working model. Both forms: P's channel 0 is the mask itself (what the weight-free
         read-out calibrates) and channel 1 is left to the GLM. Residual form: W and the decoder's last
-        conv start at 0 (see LearnedWeightEncoder, LearnedFusion), so p is the weight-free p.
+        conv start at 0 (see LearnedMaskEncoder, LearnedFusion), so p is the weight-free p.
         Direct form: kappa puts relu(h / h_query) on channel 1 and the decoder starts as logit =
         gain_amm x F_N[0] + gain_glm x F_N[1] - (gain_amm + gain_glm) / 2 (both branches at half strength
         give p = 0.5). Every other weight keeps a small random value (x `small`) to break the symmetry of
@@ -180,100 +164,3 @@ class EagleWeights(nn.Module):
 
     def reg_lambda(self) -> torch.Tensor:
         return self.log_reg_lambda.exp()
-
-
-def backbone_signature(cfg: EagleConfig) -> dict[str, Any]:
-    """What a checkpoint's features must come from: backbone name and, for MobileNetV2, its taps."""
-    b = cfg.backbone
-    return {"name": b.name, "taps": b.mobilenet_taps if b.name == "mobilenetv2" else None}
-
-
-def checkpoint_payload(weights: EagleWeights, cfg: EagleConfig, train: dict[str, Any] | None = None) -> dict:
-    out: dict[str, Any] = {
-        "format": FORMAT_NAME,
-        "format_version": 3 if weights.adapter is not None else 2 if weights.residual else 1,
-        "backbone": backbone_signature(cfg),
-        "config": cfg.model_dump(mode="json"),
-        "state_dict": {k: v.detach().clone() for k, v in weights.state_dict().items()},
-    }
-    if train is not None:
-        out["train"] = train
-    return out
-
-
-def save_checkpoint(path: Path, payload: dict) -> None:
-    """Atomic write: a temp file in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
-
-
-def read_checkpoint(path: str | Path) -> dict:
-    """Read and check a checkpoint's envelope (not yet its backbone). InputError naming the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: checkpoint not found (expected a file written by `eagle train`)")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises many types here
-        raise InputError(f"{path}: cannot read as a torch checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-        found = type(data).__name__ if not isinstance(data, dict) else f"format={data.get('format')!r}"
-        raise InputError(
-            f"{path}: not an eagle-vq checkpoint (expected format={FORMAT_NAME!r}, found {found})"
-        )
-    version = data.get("format_version")
-    if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise InputError(
-            f"{path}: checkpoint format_version {version!r} is newer than this eagle-vq reads "
-            f"({FORMAT_VERSION}); upgrade eagle-vq"
-        )
-    for key in ("backbone", "config", "state_dict"):
-        if key not in data:
-            raise InputError(f"{path}: checkpoint lacks its {key!r} entry")
-    return data
-
-
-def check_backbone(path: str | Path, data: dict, cfg: EagleConfig) -> None:
-    want = backbone_signature(cfg)
-    have = data["backbone"]
-    if have != want:
-        raise InputError(
-            f"{path}: checkpoint was trained on backbone {have} but the config asks for {want}; "
-            "pass --backbone/--set backbone.* to match it, or --checkpoint none for the weight-free model"
-        )
-
-
-def load_weights(path: str | Path, cfg: EagleConfig) -> EagleWeights:
-    """The checkpoint's EagleWeights for `cfg` (backbone and label_dim checked)."""
-    data = read_checkpoint(path)
-    check_backbone(path, data, cfg)
-    sd = data["state_dict"]
-    adapter, inner = sd.get("adapter.weight"), sd.get("adapter.inner")
-    weights = EagleWeights(
-        cfg,
-        residual=data["format_version"] >= 2,
-        adapter_channels=int(adapter.shape[0]) if isinstance(adapter, torch.Tensor) else 0,
-        adapter_hidden=int(inner.shape[0]) if isinstance(inner, torch.Tensor) else 0,
-    )
-    try:
-        weights.load_state_dict(data["state_dict"])
-    except RuntimeError as exc:
-        raise InputError(
-            f"{path}: checkpoint does not fit amm.label_dim={cfg.amm.label_dim} ({exc})"
-        ) from None
-    return weights.eval()
-
-
-def resolve_checkpoint(value: str | None) -> Path | None:
-    """fusion.checkpoint -> a file: 'default' = the shipped model, None / 'none' = weight-free."""
-    if value is None or value.lower() == "none":
-        return None
-    if value == "default":
-        return DEFAULT_CHECKPOINT
-    return Path(value)
-
-
-def file_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]

@@ -303,9 +303,6 @@ class ClipCache:
         return i
 
     # ---------------------------------------------------------------- crops
-    def visual_crop_keys(self) -> list[str]:
-        return sorted(self.meta.get("visual_crops", {}))
-
     def visual_crop_info(self, annotation_index: int, qset_id: str | int) -> dict[str, Any]:
         """The meta.json record of a crop: frame_number, box_xyxy, crop_origin_xy, file, ..."""
         key = crop_key(annotation_index, qset_id)

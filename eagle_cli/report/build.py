@@ -69,8 +69,8 @@ def _open_cache(cache_dir: Path | None, clip: str, caches: dict[str, Any]) -> tu
 
 def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
                   caches: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
-    from eagle_cli.model.runner import queries_dir
     from eagle_cli.report import figures
+    from eagle_cli.vq2d.records import query_record_path
 
     i, notes, images = r["query_index"], [], {}
     stem = f"q{i:05d}"
@@ -83,13 +83,13 @@ def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, c
             notes.append(str(exc))
     elif why:
         notes.append(why)
-    rec_path = queries_dir(pred) / str(q.clip_uid) / f"{q.annotation_index}_{q.qset_id}.json"
+    rec_path = query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id)
     try:
         record = json.loads(rec_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         notes.append(f"{rec_path}: no per-query record: no score curve")
         return images, notes
-    from eagle_cli.model.visualize import run_config, score_label
+    from eagle_cli.vq2d.plots import run_config, score_label
 
     crop_frame = (q.gt.get("visual_crop") or {}).get("frame_number")
     label = score_label(run_config(pred), record.get("method", "eagle"))

@@ -1,6 +1,6 @@
 """Pictures of one query (visual crop, score curve with peaks, frame strip) and of the VQ3D results.
 
-The score curve and the frame strip are eagle_cli.model.visualize's; this module only feeds them the
+The score curve and the frame strip are eagle_cli.vq2d.plots's; this module only feeds them the
 record, the GT and the post-processing peaks, and adds the two pictures visualize has no equal for.
 """
 
@@ -42,7 +42,7 @@ def visual_crop_png(cache: Any, annotation_index: int, qset_id: str, out: Path, 
 def recomputed_peaks(record: dict[str, Any], postprocess: Any, crop_frame: int | None) -> dict[str, Any]:
     """Peaks of the record's curve as post-processing saw them (select_response_window on the stored
     scores); the chosen peak is the record's own."""
-    from eagle_cli.model.postprocess import select_response_window
+    from eagle_cli.vq2d.postprocess import select_response_window
 
     frames = np.asarray(record["frames"], dtype=np.int64)
     scores = np.asarray(record["scores"], dtype=np.float64)
@@ -56,7 +56,7 @@ def score_curve_png(
     record: dict[str, Any], gt_qs: dict[str, Any], postprocess: Any, crop_frame: int | None, out: Path,
     label: str = "score",
 ) -> None:
-    from eagle_cli.model.visualize import gt_interval, plot_score_curve
+    from eagle_cli.vq2d.plots import gt_interval, plot_score_curve
 
     peak_ratio = postprocess.peak_ratio if postprocess is not None else 0.8
     window_ratio = postprocess.window_ratio if postprocess is not None else 0.7
@@ -67,7 +67,7 @@ def score_curve_png(
 def frame_strip_png(record: dict[str, Any], gt_qs: dict[str, Any], cache: Any, out: Path) -> bool:
     """Frames across the GT and predicted tracks with both boxes; False when there is no frame to show."""
     from eagle_cli.geometry.letterbox import boxes_xywh_to_xyxy
-    from eagle_cli.model.visualize import track_overlay
+    from eagle_cli.vq2d.plots import track_overlay
 
     gt_boxes = {
         int(b["frame_number"]): boxes_xywh_to_xyxy(np.array([b[k] for k in XYWH], float))

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import heapq
 import re
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,7 +108,3 @@ def shard_clips(annotations: dict[str, Any], shard: Shard) -> set[str]:
 def shard_of_clips(annotations: dict[str, Any], count: int) -> dict[str, int]:
     """clip_uid -> shard index, for all clips of the file."""
     return {u: k for k, uids in enumerate(partition(clip_weights(annotations), count)) for u in uids}
-
-
-def filter_by_clip(items: Iterable[Any], clips: set[str], attr: str = "clip_uid") -> list[Any]:
-    return [x for x in items if getattr(x, attr) in clips]

@@ -187,9 +187,9 @@ def annotation_sequences(
     masks are exact; otherwise the response-track boxes give pseudo-masks (`BoxSequence`)."""
     import data_schemas
     from eagle_cli.geometry.letterbox import boxes_original_to_letterbox
-    from eagle_cli.model.runner import iter_query_specs
     from eagle_cli.preprocess.cache import ClipCache
     from eagle_cli.utils.io import read_json
+    from eagle_cli.vq2d.queries import iter_query_specs
 
     ann = read_json(annotations_path)
     data_schemas.check(ann, "vq2d_annotations", str(annotations_path))
@@ -219,7 +219,7 @@ def annotation_sequences(
             mpath = root / "masks" / f"{spec.clip_uid}.npz"
             ids_by_clip[spec.clip_uid] = _read_ids(mpath) if mpath.is_file() else None
         cache = caches[spec.clip_uid]
-        name = f"{spec.clip_uid}/{spec.annotation_index}_{spec.qset_id}"
+        name = spec.key
         ids = ids_by_clip[spec.clip_uid]
         if ids is not None and key in objects:
             seq: TrainSequence = SynthMaskSequence(cache, name, ids, objects[key])

@@ -5,7 +5,7 @@ same `EagleLocalizer.initialize` the inference uses, with the memories in differ
 and the DCF c (GLM) are unrolled steepest-descent iterates, functions of P, W, the GLM labels and the
 regularisations. Then, for each later frame j:
 
-- L_seg: the Lovasz hinge of the decoder's logits (`EagleLocalizer.fused_logits`: logit(p_wf) +
+- L_seg: the Lovasz hinge of the decoder's logits (`EagleLocalizer.step`: logit(p_wf) +
   D(A_sigma(F_j) + kappa(h_j / h_query)) in the residual form) against M_j on the feature grid (area-averaged
   mask >= 0.5; with `train.seg_level` = pixel, the default, on the pixel grid after the bilinear
   upsampling inference uses, so that the loss sees the mask and box inference will cut), the GLM map taken
@@ -29,12 +29,10 @@ import torch
 import torch.nn.functional as F
 
 from eagle_cli.config import TrainConfig
-from eagle_cli.model.api import QueryInput
-from eagle_cli.model.filters import apply_filter
 from eagle_cli.model.fusion import mask_from_probability, upsample_cells_to_pixels
-from eagle_cli.model.glm import resample_features
-from eagle_cli.model.memory import mask_bbox
-from eagle_cli.model.tracker import EagleLocalizer, normalise_features
+from eagle_cli.model.interfaces import QueryInput
+from eagle_cli.model.localizer import EagleLocalizer
+from eagle_cli.model.memories.bank import mask_bbox
 from eagle_cli.train.data import Episode, TrainSequence
 from eagle_cli.train.losses import hinge_tracking_loss, lovasz_hinge
 from eagle_cli.utils.lru import TensorLRU
@@ -56,7 +54,9 @@ class FeatureStore:
         return hit
 
 
-def _query_of(seq: TrainSequence, ref: int) -> tuple[QueryInput, np.ndarray]:
+def query_of(seq: TrainSequence, ref: int) -> tuple[QueryInput, np.ndarray]:
+    """The query an episode starts from: the reference frame `ref` of `seq` as the crop frame, its mask's
+    box as the crop box, the whole sequence as the search window -> (QueryInput, that mask (S, S))."""
     mask = seq.mask(ref)
     box = mask_bbox(mask)
     assert box is not None, "the reference frame shows the target"
@@ -113,24 +113,20 @@ def episode_loss(
     weights attached; only 'loss' is meant for backward)."""
     assert loc.weights is not None and loc.differentiable
     cfg = loc.cfg
-    query, mask0 = _query_of(episode.sequence, episode.reference)
-    loc.initial_mask_fn = lambda *_: mask0
-    st = loc.initialize(query)
+    query, mask0 = query_of(episode.sequence, episode.reference)
+    st = loc.initialize(query, initial_mask=mask0)
     glm, amm = st.glm, st.amm
     stride = loc.backbone.stride
     size = episode.sequence.letterbox.size
     sigma_g = cfg.glm.label_sigma_factor * cfg.glm.target_cells
     segs, tcks, ious, absent_fp = [], [], [], []
     for seq, j in episode.later:
-        raw = features(seq, j)
-        feat = loc.adapt_features(normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std))
+        feat = loc.memory_features(features(seq, j))
         m = seq.mask(j) if seq is episode.sequence else np.zeros((size, size), np.float32)
-        amm_out = amm.apply(feat)
         # the fused map as inference computes it (the GLM's scale pyramid included)
-        resp = glm.respond(feat, scales=None if tcfg.fusion_pyramid else (1.0,))
-        logits = loc.fused_logits(amm, glm, amm_out, resp)
-        assert logits is not None
-        logits = logits[0]
+        fs = loc.step(feat, scales=None if tcfg.fusion_pyramid else (1.0,))
+        assert fs.logits is not None
+        logits = fs.logits[0]
         if tcfg.seg_level == "pixel":
             seg_logits, gt = pixel_logits(logits, stride, size), m >= 0.5
         else:  # the feature cells, against the area-averaged mask
@@ -149,23 +145,15 @@ def episode_loss(
             absent_fp.append(float(pred.any()))
         sample = glm.make_sample(feat[0], m, static=False) if gt.any() else None
         if sample is not None and sample.dist is not None:
-            sfeat, label = sample.feat[None], gaussian_of(sample.dist, sigma_g)[None]
-        else:
-            sfeat = resample_features(feat, glm.query_factor)[0]
-            label = torch.zeros(1)
-        tcks.append(
-            torch.stack(
-                [
-                    hinge_tracking_loss(apply_filter(sfeat, c, glm.p), label, tcfg.hinge_threshold)
-                    for c in glm.iterates
-                ]
-            ).mean()
-        )
+            label = gaussian_of(sample.dist, sigma_g)[None]
+        else:  # target absent: the whole frame at the query's scale, against a zero label
+            sample, label = None, torch.zeros(1)
+        scores = glm.iterate_scores(feat, sample)  # lazily: each iterate's loss before the next's scores
+        tcks.append(torch.stack([hinge_tracking_loss(h, label, tcfg.hinge_threshold) for h in scores]).mean())
         # the AMM learns from its own prediction, as at inference (GLM fixed within the episode)
-        with torch.no_grad():
-            p = torch.sigmoid(logits).numpy()
+        p = fs.p.detach()[0].numpy()
         out = mask_from_probability(
-            upsample_cells_to_pixels(p, stride, size), cfg.fusion.mask_threshold, cfg.vq3d.lam
+            upsample_cells_to_pixels(p, stride, size), cfg.fusion.mask_threshold, cfg.fusion.lam
         )
         if out.mask.any() and out.s_conf >= cfg.amm.admit_conf:
             a = amm.make_sample(feat[0], out.mask.astype(np.float32), stride, st.valid_rect)

@@ -27,18 +27,15 @@ import torch
 
 from eagle_cli.config import EagleConfig
 from eagle_cli.errors import InputError
-from eagle_cli.model.learned import (
-    EagleWeights,
-    checkpoint_payload,
-    read_checkpoint,
-    save_checkpoint,
-)
+from eagle_cli.model.checkpoint import checkpoint_payload, read_checkpoint, save_checkpoint
+from eagle_cli.model.learned import EagleWeights
 from eagle_cli.train.data import TrainSequence, sample_episode
 from eagle_cli.train.episode import FeatureStore, episode_loss
 from eagle_cli.utils.io import atomic_write_json
+from eagle_cli.utils.threads import set_torch_threads
 
 if TYPE_CHECKING:
-    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.model.localizer import EagleLocalizer
 
 CHECKPOINT = "checkpoint.pt"
 MODEL = "model.pt"
@@ -62,7 +59,7 @@ def learning_rate(cfg: EagleConfig, iteration: int) -> float:
     return t.lr * max(0.0, (t.iterations - iteration) / max(1, t.iterations - warm))
 
 
-def _config_for_training(cfg: EagleConfig) -> EagleConfig:
+def config_for_training(cfg: EagleConfig) -> EagleConfig:
     """The episodes' config: train.n_augment query copies; the weights come from training, not a file."""
     amm = cfg.amm.model_copy(update={"n_augment": cfg.train.n_augment})
     fusion = cfg.fusion.model_copy(update={"checkpoint": None})
@@ -129,8 +126,8 @@ def plot_losses(rows: list[dict], path: Path) -> None:
     tmp.replace(path)
 
 
-def _step_losses(loc: EagleLocalizer, synth: list[TrainSequence], real: list[TrainSequence],
-                 tcfg: EagleConfig, store: FeatureStore, step: int) -> dict[str, float]:
+def step_losses(loc: EagleLocalizer, synth: list[TrainSequence], real: list[TrainSequence],
+                tcfg: EagleConfig, store: FeatureStore, step: int) -> dict[str, float]:
     """Backpropagate the mean loss of step `step`'s B = train.episodes_per_step episodes (episodes
     step*B .. step*B+B-1) into the weights' .grad; returns the losses averaged over those episodes. One
     backward per episode keeps one episode's graph in memory at a time."""
@@ -161,7 +158,7 @@ def train(
 ) -> TrainSummary:
     """Train EagleWeights on episodes of `synth` and `real`; see the module docstring for RUN_DIR.
     `stop_after` (tests: a simulated crash) stops after that many iterations of this call."""
-    from eagle_cli.model.tracker import EagleLocalizer
+    from eagle_cli.model.localizer import EagleLocalizer
 
     out = Path(out)
     ckpt_path = out / CHECKPOINT
@@ -174,7 +171,8 @@ def train(
         raise InputError("no training sequences: give --annotations with --cache, and/or --real")
     out.mkdir(parents=True, exist_ok=True)
     cfg = cfg.model_copy(update={"fusion": cfg.fusion.model_copy(update={"checkpoint": None})})
-    tcfg = _config_for_training(cfg)
+    tcfg = config_for_training(cfg)
+    set_torch_threads(cfg.runner.torch_threads)
     loc = EagleLocalizer(tcfg, backbone)  # before the seed: the weights' draws start right after it
     torch.manual_seed(cfg.train.seed)
     channels = loc.backbone.channels if cfg.train.feature_adapter else 0
@@ -225,7 +223,7 @@ def train(
             for g in opt.param_groups:
                 g["lr"] = lr
             opt.zero_grad(set_to_none=True)
-            losses = _step_losses(loc, synth, real, tcfg, store, i)
+            losses = step_losses(loc, synth, real, tcfg, store, i)
             torch.nn.utils.clip_grad_norm_(weights.parameters(), cfg.train.grad_clip)
             opt.step()
             dt = time.perf_counter() - t0

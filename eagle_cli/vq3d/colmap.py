@@ -1,11 +1,11 @@
 """`colmap` geometry: incremental SfM with pycolmap on a subset of a clip's frames.
 
 Per clip, one reconstruction serves all its queries:
-- frames: for every query, up to `colmap_track_frames` response-track frames (evenly spaced), the query
-  frame and `colmap_context_frames` frames before the track; remaining budget (`colmap_max_frames`)
+- frames: for every query, up to `colmap.track_frames` response-track frames (evenly spaced), the query
+  frame and `colmap.context_frames` frames before the track; remaining budget (`colmap.max_frames`)
   fills the gaps evenly between the first and last selected frame, so consecutive views overlap;
 - SIFT features, sequential matching (frames are in time order; each pairs with the next
-  `colmap_overlap` frames), incremental mapping bounded by `colmap_max_runtime_s`; the largest model wins;
+  `colmap.overlap` frames), incremental mapping bounded by `colmap.max_runtime_s`; the largest model wins;
 - intrinsics: the sidecar K (pinhole, held fixed) when known, else a pinhole guess that COLMAP refines;
 - depth (the "3D points near the pixel" option): per registered frame, the keypoints that carry a
   3D point give sparse z-depths; a view's depth is the median of those inside the central patch of
@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from eagle_cli.config import VQ3DConfig
+from eagle_cli.config import ColmapConfig, VQ3DConfig
 from eagle_cli.errors import DependencyError, InputError
 from eagle_cli.geometry.camera import closed_form_inverse_se3, scale_intrinsics
 from eagle_cli.vq3d.geometry import ClipGeometry, SparseDepth, align_geometry
@@ -36,7 +36,7 @@ FrameLoader = Callable[[Sequence[int]], tuple[list[np.ndarray], tuple[int, int]]
 
 
 def select_sfm_frames(
-    num_frames: int, queries: Sequence[tuple[Sequence[int], int]], cfg: VQ3DConfig
+    num_frames: int, queries: Sequence[tuple[Sequence[int], int]], cfg: ColmapConfig
 ) -> list[int]:
     """Frames for SfM from [(response-track frames, query frame), ...] of one clip (sorted, unique)."""
     must: set[int] = set()
@@ -45,20 +45,20 @@ def select_sfm_frames(
         if 0 <= qf < num_frames:
             must.add(int(qf))
         if tr:
-            k = min(len(tr), cfg.colmap_track_frames)
+            k = min(len(tr), cfg.track_frames)
             must.update(tr[int(round(i))] for i in np.linspace(0, len(tr) - 1, k))
-            lo = max(0, tr[0] - cfg.colmap_context_frames)
+            lo = max(0, tr[0] - cfg.context_frames)
             must.update(range(lo, tr[0]))
     if not must:
         return []
     sel = sorted(must)
-    if len(sel) > cfg.colmap_max_frames:
+    if len(sel) > cfg.max_frames:
         qfs = {int(q) for _, q in queries if 0 <= q < num_frames}
         rest = [f for f in sel if f not in qfs]
-        keep = max(0, cfg.colmap_max_frames - len(qfs))
+        keep = max(0, cfg.max_frames - len(qfs))
         idx = np.linspace(0, len(rest) - 1, keep).round().astype(int) if keep and rest else []
         return sorted(qfs | {rest[i] for i in idx})
-    budget = cfg.colmap_max_frames - len(sel)
+    budget = cfg.max_frames - len(sel)
     # fill the largest gaps first so the chain of overlapping views is not broken
     while budget > 0:
         gaps = [(sel[i + 1] - sel[i], i) for i in range(len(sel) - 1)]
@@ -116,7 +116,7 @@ def run_sfm(
         if db.exists():
             db.unlink()
         reader = pycolmap.ImageReaderOptions()
-        known = K is not None and cfg.colmap_known_intrinsics
+        known = K is not None and cfg.colmap.known_intrinsics
         if known:
             Ks = scale_intrinsics(K, sx, sy)
             reader.camera_model = "PINHOLE"
@@ -124,8 +124,8 @@ def run_sfm(
         else:
             reader.camera_model = "SIMPLE_PINHOLE"
         ext = pycolmap.FeatureExtractionOptions()
-        ext.sift.max_num_features = cfg.colmap_max_features
-        ext.num_threads = cfg.colmap_threads
+        ext.sift.max_num_features = cfg.colmap.max_features
+        ext.num_threads = cfg.colmap.threads
         pycolmap.extract_features(
             db,
             img_dir,
@@ -136,28 +136,28 @@ def run_sfm(
             device=pycolmap.Device.cpu,
         )
         matching = pycolmap.FeatureMatchingOptions()
-        matching.num_threads = cfg.colmap_threads
-        if cfg.colmap_matching == "exhaustive":
+        matching.num_threads = cfg.colmap.threads
+        if cfg.colmap.matching == "exhaustive":
             pycolmap.match_exhaustive(db, matching_options=matching, device=pycolmap.Device.cpu)
         else:
             pairing = pycolmap.SequentialPairingOptions()
-            pairing.overlap = cfg.colmap_overlap
+            pairing.overlap = cfg.colmap.overlap
             pairing.quadratic_overlap = False
             pycolmap.match_sequential(
                 db, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
             )
         opts = pycolmap.IncrementalPipelineOptions()
-        opts.max_runtime_seconds = int(max(1, cfg.colmap_max_runtime_s))
-        opts.num_threads = cfg.colmap_threads
-        opts.mapper.num_threads = cfg.colmap_threads
+        opts.max_runtime_seconds = int(max(1, cfg.colmap.max_runtime_s))
+        opts.num_threads = cfg.colmap.threads
+        opts.mapper.num_threads = cfg.colmap.threads
         opts.random_seed = 0
         opts.min_model_size = 3
-        opts.mapper.init_min_num_inliers = cfg.colmap_init_min_inliers
-        opts.mapper.init_min_tri_angle = cfg.colmap_init_min_tri_angle
-        opts.mapper.abs_pose_min_num_inliers = cfg.colmap_abs_pose_min_inliers
+        opts.mapper.init_min_num_inliers = cfg.colmap.init_min_inliers
+        opts.mapper.init_min_tri_angle = cfg.colmap.init_min_tri_angle
+        opts.mapper.abs_pose_min_num_inliers = cfg.colmap.abs_pose_min_inliers
         # two-view tracks add 3D points on objects seen in few frames (more sparse depth support)
-        opts.triangulation.ignore_two_view_tracks = not cfg.colmap_two_view_tracks
-        opts.min_num_matches = cfg.colmap_min_matches
+        opts.triangulation.ignore_two_view_tracks = not cfg.colmap.two_view_tracks
+        opts.min_num_matches = cfg.colmap.min_matches
         if known:
             opts.ba_refine_focal_length = False
             opts.ba_refine_principal_point = False
@@ -177,7 +177,7 @@ def run_sfm(
                 K,
                 elapsed,
                 len(frames),
-                cfg.colmap_min_support,
+                cfg.colmap.min_support,
             )
             for rec in recs
         ]
@@ -359,7 +359,7 @@ def merge_aligned_models(
         except ValueError as exc:
             reports.append({"registered": int(m.valid.sum()), "error": str(exc)})
             continue
-        retri = retriangulate_with_known_poses(m, ref_c2w, ref_valid) if cfg.colmap_retriangulate else {}
+        retri = retriangulate_with_known_poses(m, ref_c2w, ref_valid) if cfg.colmap.retriangulate else {}
         rejected = []
         for f in np.flatnonzero(am.valid):
             if valid[f]:
@@ -408,7 +408,7 @@ def merge_aligned_models(
         Ks,
         c2w,
         valid,
-        SparseDepth(obs, pts, cfg.colmap_min_support),
+        SparseDepth(obs, pts, cfg.colmap.min_support),
         info=info,
     )
 
@@ -427,11 +427,11 @@ def colmap_geometry(
     """Select frames, load them, run SfM; with reference poses `ref` (c2w, valid) and align != none,
     every model is aligned and merged (`merge_aligned_models`), else the largest model is returned in
     its own frame. See the module docstring."""
-    frames = select_sfm_frames(num_frames, queries, cfg)
+    frames = select_sfm_frames(num_frames, queries, cfg.colmap)
     if len(frames) < 2:
         raise InputError(f"{clip_uid}: fewer than 2 frames selected for SfM")
     images, size = load_frames(frames)
-    images = resize_for_sfm(images, cfg.colmap_image_side)
+    images = resize_for_sfm(images, cfg.colmap.image_side)
     models = run_sfm(images, frames, size, K, cfg, workdir, clip_uid, num_frames)
     geom = (
         merge_aligned_models(models, ref[0], ref[1], align, cfg)

@@ -172,17 +172,3 @@ def write_sidecar(
         arrays["depth_uncertainty"] = np.asarray(depth_uncertainty, np.float16)
     atomic_save_npz(path, **arrays)
 
-
-def sidecar_from_ego4d_poses(
-    poses_npy: str | Path,
-    valid_npy: str | Path,
-    K: np.ndarray,
-    image_size: tuple[int, int],
-    out: str | Path,
-    depth: np.ndarray | None = None,
-) -> None:
-    """Convert Ego4D's released per-clip VQ3D poses into a sidecar (see the module docstring)."""
-    from eagle_cli.vq3d.ego4d_poses import to_c2w
-
-    c2w, valid = to_c2w(np.load(poses_npy), np.load(valid_npy), str(poses_npy))
-    write_sidecar(out, K, c2w, valid, image_size, depth)

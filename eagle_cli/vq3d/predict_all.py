@@ -20,12 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from eagle_cli.utils.io import refuse_overwrite
-from eagle_cli.vq3d.predict import VQ3DJob, check_inputs_exist, run_vq3d
+from eagle_cli.vq3d.job import VQ3DJob, check_inputs_exist
+from eagle_cli.vq3d.predict import run_vq3d
 
 
 @dataclass
 class AllSummary:
-    vq2d: Any  # eagle_cli.model.runner.PredictSummary
+    vq2d: Any  # eagle_cli.vq2d.run.PredictSummary
     vq3d: dict[str, Any]  # run_vq3d's summary
     shard: Any = None
 
@@ -58,7 +59,7 @@ def predict_all(
 ) -> AllSummary:
     """VQ2D over `vq2d_annotations` into `pred2d`, then `job` (its vq2d_pred / vq2d_annotations are
     set here). `job`'s cfg, overwrite, progress, shard and executor serve both steps."""
-    from eagle_cli.model.runner import predict_vq2d
+    from eagle_cli.vq2d.run import predict_vq2d
 
     pred2d = Path(pred2d)
     check_inputs_exist({"annotations": Path(vq2d_annotations), "vq3d_annotations": job.annotations,

@@ -33,7 +33,9 @@ INSTALL_HINT = (
 )
 
 
-def _require_vggt(weights: str | Path | None):
+def require_vggt(weights: str | Path | None):
+    """The `vggt` model class and pose decoder, once the package and the checkpoint `weights` are known
+    to be there (else a DependencyError / InputError with the install hint)."""
     try:
         from vggt.models.vggt import VGGT  # type: ignore[import-not-found]
         from vggt.utils.pose_enc import pose_encoding_to_extri_intri  # type: ignore[import-not-found]
@@ -65,10 +67,10 @@ def vggt_geometry(
     cfg: VQ3DConfig,
     device: str = "cpu",
 ) -> ClipGeometry:
-    VGGT, pose_encoding_to_extri_intri = _require_vggt(weights)
+    VGGT, pose_encoding_to_extri_intri = require_vggt(weights)
     import torch
 
-    sel_cfg = cfg.model_copy(update={"colmap_max_frames": cfg.vggt_max_frames})
+    sel_cfg = cfg.colmap.model_copy(update={"max_frames": cfg.vggt_max_frames})
     frames = select_sfm_frames(num_frames, queries, sel_cfg)
     images, (W, H) = load_frames(frames)
     side = cfg.vggt_image_size

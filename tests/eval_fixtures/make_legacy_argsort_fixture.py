@@ -50,7 +50,7 @@ def adversary(n: int) -> list[int]:
             return val[x] < val[y]
 
     items = [Item(i) for i in range(n)]
-    legacy_sort._aquicksort(items, n)
+    legacy_sort.argquicksort_ranks(items, n)
     return [v if v != gas else n for v in val]
 
 

@@ -7,8 +7,8 @@ import torch
 
 from eagle_cli.config import BackboneConfig
 from eagle_cli.errors import DependencyError, InputError
-from eagle_cli.model.api import Backbone
 from eagle_cli.model.features import frames_to_tensor
+from eagle_cli.model.interfaces import Backbone
 
 __all__ = ["build_backbone", "check_backbone_files", "frames_to_tensor"]
 

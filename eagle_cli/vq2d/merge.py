@@ -24,12 +24,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import data_schemas
+from eagle_cli import inputs
 from eagle_cli.config import SAVED_KEYS
 from eagle_cli.errors import InputError, Problem
-from eagle_cli.model.runner import CHALLENGE, build_predictions, iter_query_specs
+from eagle_cli.scale.shard import shard_of_clips
 from eagle_cli.utils.io import atomic_write_json, read_json, refuse_overwrite
-
-EMPTY_TRACK = {"bboxes": [], "score": 0.0}
+from eagle_cli.vq2d.challenge import build_predictions
+from eagle_cli.vq2d.queries import iter_query_specs
+from eval.constants import CHALLENGE
 
 
 @dataclass
@@ -94,9 +97,6 @@ def merge_parts(
     allow_missing: bool = False,
     overwrite: bool = False,
 ) -> MergeSummary:
-    import data_schemas
-    from eagle_cli import inputs
-    from eagle_cli.scale.shard import shard_of_clips
 
     ann_path, out = Path(annotations_path), Path(out)
     if not parts:

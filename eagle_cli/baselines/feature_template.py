@@ -23,10 +23,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from eagle_cli.baselines.template import box_only_result, ncc_to_score
 from eagle_cli.config import EagleConfig
-from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryInput
 from eagle_cli.model.features import ClipFeatures, aligned_batches, frames_to_tensor
-from eagle_cli.model.template import box_only_result, ncc_to_score
+from eagle_cli.model.interfaces import Backbone, LocalizationResult, ProgressFn, QueryInput
 
 
 def cosine_map(feat: torch.Tensor, template: torch.Tensor) -> torch.Tensor:
@@ -43,7 +43,6 @@ class FeatureTemplateLocalizer:
 
     def __init__(self, cfg: EagleConfig, backbone: Backbone | None = None) -> None:
         self.cfg = cfg
-        torch.set_num_threads(max(1, cfg.schedule.num_threads))
         if backbone is None:
             from eagle_cli.model.backbones import build_backbone
 

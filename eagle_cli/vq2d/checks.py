@@ -9,13 +9,16 @@ crop cut from another frame or box.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from eagle_cli.errors import InputError, Problem
-from eagle_cli.model.record_keys import query_inputs_hash
+from eagle_cli.config import EagleConfig
+from eagle_cli.errors import DependencyError, InputError, Problem
+from eagle_cli.preprocess.cache import REPAIR, ClipCache
+from eagle_cli.vq2d.records import query_inputs_hash
 
 REPREPROCESS = "rerun `eagle preprocess` with these annotations"
 
@@ -69,7 +72,6 @@ def query_problem(spec: Any, cache: Any, source: str) -> Problem | None:
 
 def check_queries(specs: list[Any], cache_dir: Path, source: str, chash: str) -> CheckedQueries:
     """Open and verify each needed clip once, then check each query against its clip."""
-    from eagle_cli.preprocess.cache import REPAIR, ClipCache
 
     clip_problems: list[Problem] = []
     caches: dict[str, Any] = {}
@@ -101,3 +103,23 @@ def check_queries(specs: list[Any], cache_dir: Path, source: str, chash: str) ->
         else:
             out.skipped.append((s, p))
     return out
+
+
+def check_weight_files(cfg: EagleConfig) -> None:
+    """DependencyError, before anything is written, when a SAM or fusion weight file the config names is
+    missing (the backbone's files: `check_backbone_files`)."""
+
+
+    if cfg.method != "eagle":
+        return
+    if cfg.mask.sam_weights:
+        if not Path(cfg.mask.sam_weights).is_file():
+            raise DependencyError(f"--sam-weights {cfg.mask.sam_weights}: file not found (SAM checkpoint)")
+        if importlib.util.find_spec("segment_anything") is None:
+            raise DependencyError("--sam-weights needs the segment-anything package: "
+                                  "pip install segment-anything (into .venv)")
+    from eagle_cli.model.checkpoint import load_weights, resolve_checkpoint
+
+    ckpt = resolve_checkpoint(cfg.fusion.checkpoint)
+    if ckpt is not None:
+        load_weights(ckpt, cfg)  # a missing, newer or mismatched checkpoint fails before any work

@@ -1,4 +1,4 @@
-"""One line per run saying which parts ran weight-free and which from which weight files."""
+"""The "weights: ..." line of a 2D run: which parts ran weight-free and which from which weight files."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def weights_line(cfg: EagleConfig) -> str:
         return f"weights: template matching on features; {backbone_source(cfg)}"
     mask = f"initial mask SAM {cfg.mask.sam_model_type} from {cfg.mask.sam_weights}" if cfg.mask.sam_weights \
         else "initial mask GrabCut (weight-free)"
-    from eagle_cli.model.learned import DEFAULT_CHECKPOINT, resolve_checkpoint
+    from eagle_cli.model.checkpoint import DEFAULT_CHECKPOINT, resolve_checkpoint
 
     ckpt = resolve_checkpoint(cfg.fusion.checkpoint)
     parts = "P / W / GLM labels / regularisations / kappa / decoder"
@@ -39,16 +39,3 @@ def weights_line(cfg: EagleConfig) -> str:
     else:
         learned = f"{parts} trained, from {ckpt}"
     return f"weights: {backbone_source(cfg)}; {mask}; {learned}"
-
-
-def geometry_source(geometry: str, vggt_weights: object = None) -> str:
-    """Where VQ3D's per-frame geometry comes from."""
-    if geometry == "given":
-        return "geometry given (poses, intrinsics and depth from the sidecars, no weights)"
-    if geometry == "colmap":
-        return "geometry colmap (structure from motion, weight-free)"
-    return f"geometry vggt from {vggt_weights}"
-
-
-def geometry_line(geometry: str, vggt_weights: object = None) -> str:
-    return f"weights: {geometry_source(geometry, vggt_weights)}"

@@ -31,6 +31,8 @@ import numpy as np
 from scipy.ndimage import median_filter
 
 from eagle_cli.config import PostprocessConfig
+from eagle_cli.vq2d.challenge import boxes_to_challenge_ints
+from eagle_cli.vq2d.queries import QuerySpec, crop_frame_of
 
 
 def median_smooth(scores: np.ndarray, window: int, edge: str = "nearest") -> np.ndarray:
@@ -164,3 +166,32 @@ def fill_window_boxes(
     holding = [r for r in runs if rel_peak is not None and r[0] <= rel_peak <= r[1]]
     a, b = holding[0] if holding else max(runs, key=lambda r: (r[1] - r[0], r[1]))
     return start + a, start + b, win[a : b + 1]
+
+
+def response_track(
+    frames: np.ndarray,
+    scores: np.ndarray,
+    boxes: np.ndarray,
+    cfg: PostprocessConfig,
+    spec: QuerySpec,
+    w: int,
+    h: int,
+) -> tuple[dict[str, Any], np.ndarray, dict[str, Any]]:
+    """Per-frame curves -> the challenge response track {bboxes, score} (post-processing, box filling,
+    int boxes at original resolution w x h), the smoothed curve and the post-processing info
+    (with `window_idx` = [lo, hi], the final inclusive window; hi < lo when empty).
+
+    frames (n,) ascending, scores (n,), boxes (n, 4) xyxy original pixels with NaN rows."""
+    lo, hi, peak, smoothed, info = select_response_window(
+        frames, scores, cfg, spec.query_frame, crop_frame_of(spec)
+    )
+    lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.missing_box)
+    if hi < lo:
+        peak = 0.0  # nothing to show: an empty track must not rank high
+    ints = boxes_to_challenge_ints(win, w, h) if hi >= lo else np.zeros((0, 4), np.int64)
+    bboxes = [
+        {"fno": int(frames[lo + k]), "x1": int(b[0]), "y1": int(b[1]), "x2": int(b[2]), "y2": int(b[3])}
+        for k, b in enumerate(ints)
+    ]
+    info["window_idx"] = [int(lo), int(hi)]
+    return {"bboxes": bboxes, "score": float(peak)}, smoothed, info

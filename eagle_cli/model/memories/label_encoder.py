@@ -13,14 +13,16 @@ Weight-free defaults (no checkpoint; documented, used by default):
   W = sqrt(0.5 / p_fg) on the target and sqrt(0.5 / p_bg) elsewhere (p = the classes' area
   fractions, floored at 0.05, W clipped to [0.3, 3]). With W disabled (ablation 'w/o W'): W = 1.
 
-Learned versions (`LearnedLabelEncoder`, `LearnedWeightEncoder`): small conv nets on the cell
-mask (LWL style, D = cfg.amm.label_dim). W is either LWL's (last conv at weight 0, bias 1, so W starts
-at 1) or, in the residual form of format-2 checkpoints, the weight-free class balance times a learned
-positive factor that starts at 1. They load from the fusion checkpoint (`label_encoder.*`,
-`weight_encoder.*`).
+Learned versions: `LearnedMaskEncoder`, one small conv net on the cell mask (LWL style, D =
+cfg.amm.label_dim) used twice, as P (role "label") and as W (role "weight"). W is either LWL's (last conv
+at weight 0, bias 1, so W starts at 1) or, in the residual form of format-2 checkpoints, the weight-free
+class balance times a learned positive factor that starts at 1. They load from the fusion checkpoint
+(`label_encoder.*`, `weight_encoder.*`).
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -85,31 +87,31 @@ class WeightFreeWeightEncoder:
         return w.clamp(*self.clip) * valid
 
 
-class LearnedLabelEncoder(nn.Module):
-    """Trainable P_theta: conv3x3-ReLU-conv3x3-ReLU-conv1x1 on the cell mask, D output channels."""
+class LearnedMaskEncoder(nn.Module):
+    """Trainable P_theta or W_theta: conv3x3-ReLU-conv3x3-ReLU-conv1x1 on the cell mask, D output channels
+    (parameters `net.0`, `net.2`, `net.4` in either role).
 
-    def __init__(self, out_channels: int = 16, hidden: int = 16) -> None:
+    role "label" (P): P = net(mask), PyTorch's default initialisation.
+    role "weight" (W), the last conv initialised to weight 0: direct form (format 1, `residual` False):
+    W = net(mask) (x valid) with bias 1 (LWL), so W starts at 1; residual form (format 2): W =
+    W_wf(mask) x exp(net(mask)) with bias 0, so W starts at the weight-free class balance and learns a
+    positive factor."""
+
+    def __init__(
+        self,
+        out_channels: int = 16,
+        hidden: int = 16,
+        *,
+        role: Literal["label", "weight"] = "label",
+        residual: bool = False,
+    ) -> None:
         super().__init__()
+        if role not in ("label", "weight"):
+            raise ValueError(f"role must be 'label' or 'weight', not {role!r}")
+        if residual and role != "weight":
+            raise ValueError("only the weight encoder has a residual form")
+        self.role = role
         self.out_channels = out_channels
-        self.net = nn.Sequential(
-            nn.Conv2d(1, hidden, 3, padding=1),
-            nn.ReLU(inplace=True),
-            nn.Conv2d(hidden, hidden, 3, padding=1),
-            nn.ReLU(inplace=True),
-            nn.Conv2d(hidden, out_channels, 1),
-        )
-
-    def forward(self, mask_cells: torch.Tensor) -> torch.Tensor:
-        return self.net(mask_cells)
-
-
-class LearnedWeightEncoder(nn.Module):
-    """Trainable W_theta, same shape as P. Direct form (format 1): W = net(mask), last conv initialised to
-    weight 0, bias 1 (LWL), so W starts at 1. Residual form (format 2): W = W_wf(mask) x exp(net(mask))
-    with the last conv at 0, so W starts at the weight-free class balance and learns a positive factor."""
-
-    def __init__(self, out_channels: int = 16, hidden: int = 16, residual: bool = False) -> None:
-        super().__init__()
         self.residual = residual
         self.net = nn.Sequential(
             nn.Conv2d(1, hidden, 3, padding=1),
@@ -118,17 +120,21 @@ class LearnedWeightEncoder(nn.Module):
             nn.ReLU(inplace=True),
             nn.Conv2d(hidden, out_channels, 1),
         )
-        last = self.net[-1]
-        assert isinstance(last, nn.Conv2d)
-        nn.init.zeros_(last.weight)
-        if residual:
-            nn.init.zeros_(last.bias)
-        else:
-            nn.init.ones_(last.bias)
-        self._base = WeightFreeWeightEncoder(True)
+        if role == "weight":
+            last = self.net[-1]
+            assert isinstance(last, nn.Conv2d)
+            nn.init.zeros_(last.weight)
+            if residual:
+                nn.init.zeros_(last.bias)
+            else:
+                nn.init.ones_(last.bias)
+            self._base = WeightFreeWeightEncoder(True)
 
     def forward(self, mask_cells: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+        """mask_cells (N, 1, h, w) -> (N, D, h, w); `valid` (N, 1, h, w) 0/1 masks W (ignored by P)."""
         w = self.net(mask_cells)
+        if self.role == "label":
+            return w
         if self.residual:
             return self._base(mask_cells, valid) * torch.exp(w)
         return w if valid is None else w * valid

@@ -39,8 +39,7 @@ import numpy as np
 import torch
 
 from eagle_cli.config import EagleConfig
-from eagle_cli.model.amm import AppearanceModel, augment_query
-from eagle_cli.model.api import Backbone, LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.checkpoint import load_weights, resolve_checkpoint
 from eagle_cli.model.features import ClipFeatures, aligned_batches, frames_to_tensor
 from eagle_cli.model.fusion import (
     FrameOutput,
@@ -50,10 +49,12 @@ from eagle_cli.model.fusion import (
     upsample_cells_to_pixels,
     weight_free_fusion,
 )
-from eagle_cli.model.glm import GLMResponse, LocalisationModel, target_size_cells
-from eagle_cli.model.label_encoder import WeightFreeWeightEncoder
-from eagle_cli.model.learned import EagleWeights, load_weights, resolve_checkpoint
-from eagle_cli.model.memory import admits, mask_bbox
+from eagle_cli.model.interfaces import Backbone, LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.learned import EagleWeights
+from eagle_cli.model.memories.amm import AppearanceModel, augment_query
+from eagle_cli.model.memories.bank import admits, mask_bbox
+from eagle_cli.model.memories.glm import GLMResponse, LocalisationModel, target_size_cells
+from eagle_cli.model.memories.label_encoder import WeightFreeWeightEncoder
 from eagle_cli.model.verify import crop_patch, verify_detection
 
 MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
@@ -86,6 +87,16 @@ class TrackerState:
     query_patch: np.ndarray | None = None  # (h, w, 3) float32 crop-box pixels of the crop frame
 
 
+@dataclass
+class FrameStep:
+    """One frame through both memories and the fusion (`EagleLocalizer.step`), on the native cell grid."""
+
+    amm_out: torch.Tensor  # (B, D, H, W) A_sigma(F)
+    glm: GLMResponse  # the GLM's best-scale response
+    logits: torch.Tensor | None  # (B, H, W) the learned decoder's logits; None with the weight-free fusion
+    p: torch.Tensor  # (B, H, W) fused foreground probability in [0, 1]
+
+
 def normalise_features(
     f: torch.Tensor, scale: float, mean: torch.Tensor | None, std: torch.Tensor | None
 ) -> torch.Tensor:
@@ -98,8 +109,13 @@ def normalise_features(
 
 
 class EagleLocalizer:
-    """api.Localizer for EAGLE. `backbone` defaults to build_backbone(cfg.backbone); `initial_mask_fn`
-    (crop_frame (S,S,3), crop_box (4,), cfg.mask) -> (S,S) mask defaults to initial_query_mask."""
+    """interfaces.Localizer for EAGLE. `backbone` defaults to build_backbone(cfg.backbone); `initial_mask_fn`
+    (crop_frame (S,S,3), crop_box (4,), cfg.mask) -> (S,S) mask defaults to initial_query_mask (`initialize`
+    also takes the mask itself, as training does with the reference frame's ground truth).
+
+    Per frame, inference (`localize` -> `track`) and training (`train.episode`) run the same forward pass:
+    `memory_features` (raw backbone features -> what the memories read) then `step` (A_sigma(F), the GLM
+    response, the fused logits and p)."""
 
     def __init__(
         self,
@@ -109,7 +125,6 @@ class EagleLocalizer:
         initial_mask_fn: MaskFn | None = None,
     ) -> None:
         self.cfg = cfg
-        torch.set_num_threads(max(1, cfg.schedule.num_threads))
         if backbone is None:
             from eagle_cli.model.backbones import build_backbone
 
@@ -174,15 +189,28 @@ class EagleLocalizer:
         the attached weights have one, else the features themselves."""
         return feats if self.weights is None else self.weights.adapt(feats)
 
-    # -- initialize --------------------------------------------------------------------------
-    def initialize(self, query: QueryInput) -> TrackerState:
-        with torch.set_grad_enabled(self.differentiable):
-            return self._initialize(query)
+    def memory_features(self, raw: torch.Tensor) -> torch.Tensor:
+        """(n, C, h, w) raw backbone features of frames of the current query (`initialize` first) -> what
+        both memories read: normalised with the query frame's statistics (`normalise_features`), then
+        adapted (`adapt_features`). Differentiable unless called under no_grad."""
+        st = self.state
+        assert st is not None, "initialize first"
+        return self.adapt_features(normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std))
 
-    def _initialize(self, query: QueryInput) -> TrackerState:
+    # -- initialize --------------------------------------------------------------------------
+    def initialize(self, query: QueryInput, initial_mask: np.ndarray | None = None) -> TrackerState:
+        """Build both memories from the query: `initial_mask` (S, S) in [0, 1] on the letterboxed crop
+        frame, or, when None, the mask `initial_mask_fn` cuts from the crop box. In the autograd graph
+        when the attached weights are differentiable (`attach_weights`)."""
+        with torch.set_grad_enabled(self.differentiable):
+            return self._initialize(query, initial_mask)
+
+    def _initialize(self, query: QueryInput, initial_mask: np.ndarray | None) -> TrackerState:
         cfg = self.cfg
         stride = self.backbone.stride
-        mask = np.asarray(self.initial_mask_fn(query.crop_frame, query.crop_box, cfg.mask), np.float32)
+        if initial_mask is None:
+            initial_mask = self.initial_mask_fn(query.crop_frame, query.crop_box, cfg.mask)
+        mask = np.asarray(initial_mask, np.float32)
         x1, y1, x2, y2 = query.crop_box
         box_area = max(1.0, (x2 - x1) * (y2 - y1))
         if float((mask > 0.5).sum()) < cfg.amm.min_mask_fraction * box_area:
@@ -258,12 +286,35 @@ class EagleLocalizer:
         base = self._weight_free_p(amm, amm_out, resp) if self.learned_fusion.residual else None
         return self.learned_fusion.logits(amm_out, resp.raw / glm.h_ref, base)
 
-    def fused_probability(
-        self, amm: AppearanceModel, glm: LocalisationModel, amm_out: torch.Tensor, resp: GLMResponse
-    ) -> torch.Tensor:
-        """p (B, H, W) in [0, 1] on the cell grid: the learned decoder's, or the weight-free fusion."""
-        logits = self.fused_logits(amm, glm, amm_out, resp)
-        return torch.sigmoid(logits) if logits is not None else self._weight_free_p(amm, amm_out, resp)
+    # -- one frame ---------------------------------------------------------------------------
+    def step(
+        self,
+        feat: torch.Tensor,
+        *,
+        scales: tuple[float, ...] | None = None,
+        timings: dict[str, float] | None = None,
+    ) -> FrameStep:
+        """The per-frame forward pass, shared by inference (`track`) and training (`train.episode`).
+
+        feat (B, C, H, W): frames' features as the memories read them (`memory_features`) -> FrameStep:
+        A_sigma(F), the GLM's response over `scales` (None: cfg.glm.scales, the scale pyramid), the learned
+        decoder's logits (None with the weight-free fusion) and p in [0, 1] on the cell grid (sigmoid of
+        the logits, or the weight-free fusion). Changes no state; differentiable (the memories' unrolled
+        filters, the attached weights) unless called under no_grad. `timings` (CPU seconds) gains 'amm',
+        'glm' and 'fusion'."""
+        st = self.state
+        assert st is not None, "initialize first"
+        t0 = time.process_time()
+        amm_out = st.amm.apply(feat)
+        t1 = time.process_time()
+        resp = st.glm.respond(feat, scales)
+        t2 = time.process_time()
+        logits = self.fused_logits(st.amm, st.glm, amm_out, resp)
+        p = torch.sigmoid(logits) if logits is not None else self._weight_free_p(st.amm, amm_out, resp)
+        if timings is not None:
+            for k, dt in (("amm", t1 - t0), ("glm", t2 - t1), ("fusion", time.process_time() - t2)):
+                timings[k] = timings.get(k, 0.0) + dt
+        return FrameStep(amm_out, resp, logits, p)
 
     # -- track one frame ---------------------------------------------------------------------
     @torch.no_grad()
@@ -276,12 +327,10 @@ class EagleLocalizer:
         cfg = self.cfg
         fc = cfg.fusion
         stride = self.backbone.stride
-        t0 = time.process_time()
-        amm_out = st.amm.apply(feat)
-        t1 = time.process_time()
-        resp = st.glm.respond(feat)
+        fs = self.step(feat, timings=timings)
+        amm_out, resp = fs.amm_out, fs.glm
         t2 = time.process_time()
-        p_cells = self.fused_probability(st.amm, st.glm, amm_out, resp)[0]
+        p_cells = fs.p[0]
         size = feat.shape[-1] * stride
         p_np = p_cells.numpy()
         prob = upsample_cells_to_pixels(p_np, stride, size)
@@ -297,7 +346,7 @@ class EagleLocalizer:
             return mask_from_probability(
                 prob,
                 fc.mask_threshold,
-                cfg.vq3d.lam,
+                cfg.fusion.lam,
                 glm_box,
                 fc.relative_threshold,
                 fc.min_peak,
@@ -338,7 +387,7 @@ class EagleLocalizer:
                     mx, my = out.center
                     out.box = np.array([mx - w / 2, my - h / 2, mx + w / 2, my + h / 2])
         t4 = time.process_time()
-        for k, dt in (("amm", t1 - t0), ("glm", t2 - t1), ("fusion", t3 - t2), ("mask_box", t4 - t3)):
+        for k, dt in (("fusion", t3 - t2), ("mask_box", t4 - t3)):  # step() timed amm, glm and its fusion
             timings[k] = timings.get(k, 0.0) + dt
         return outs, float(resp.peak[0])
 
@@ -434,7 +483,7 @@ class EagleLocalizer:
             t1 = time.process_time()
             raw = self.clip_features.get(query.frames, idx)
             with torch.no_grad():
-                feats = self.adapt_features(normalise_features(raw, st.feat_scale, st.feat_mean, st.feat_std))
+                feats = self.memory_features(raw)
             t2 = time.process_time()
             timings["read"] = timings.get("read", 0.0) + t1 - t
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1

@@ -15,8 +15,11 @@ import cv2
 import numpy as np
 
 from eagle_cli.geometry.letterbox import boxes_original_to_letterbox, boxes_xywh_to_xyxy
-from eagle_cli.model.runner import iter_query_specs, queries_dir
+from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.utils.io import atomic_path, read_json
+from eagle_cli.vq2d.queries import iter_query_specs
+from eagle_cli.vq2d.records import queries_dir
+from eval.iou import box_iou_xyxy
 
 
 def gt_interval(qs: dict[str, Any]) -> tuple[int, int] | None:
@@ -133,14 +136,6 @@ def _label(img: np.ndarray, text: str, y: int, colour: tuple = (255, 255, 255)) 
     cv2.putText(img, text, (4, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
 
 
-def _box_iou(a: np.ndarray, b: np.ndarray) -> float:
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = iw * ih
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def track_overlay(record: dict[str, Any], gt_boxes: dict[int, np.ndarray], cache: Any, out: Path,
                   max_tiles: int = 6) -> None:
     """A strip of frames spanning the GT and predicted tracks: the visual crop first, then each frame cut
@@ -173,7 +168,7 @@ def track_overlay(record: dict[str, Any], gt_boxes: dict[int, np.ndarray], cache
                 cv2.rectangle(tile, (bx[0], bx[1]), (bx[2], bx[3]), colour, 2)
         text = f"frame {f}"
         if "gt" in shown and "pred" in shown:
-            text += f"  IoU {_box_iou(gt_boxes[f], pred[f]):.2f}"
+            text += f"  IoU {box_iou_xyxy(gt_boxes[f], pred[f]):.2f}"
         _label(tile, text, TILE - 6)
         tiles.append(tile)
     strip = np.concatenate(tiles, axis=1)
@@ -224,7 +219,6 @@ def _legend_bar(record: dict[str, Any], width: int) -> np.ndarray:
 def plot_predictions(annotations_path: Path, pred_path: Path, out_dir: Path, cache_dir: Path | None = None,
                      peak_ratio: float = 0.8, window_ratio: float = 0.7, limit: int | None = None) -> int:
     """Write <out_dir>/<clip>_<ann>_<q>_scores.png (and _track.png with a cache) per query; returns count."""
-    from eagle_cli.preprocess.cache import ClipCache
 
     ann = read_json(annotations_path)
     qdir = queries_dir(pred_path)

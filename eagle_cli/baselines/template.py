@@ -6,7 +6,7 @@ letterboxed crop frame, is matched with OpenCV `TM_CCOEFF_NORMED` at each scale 
 positions and scales gives the frame's box and score = clip((ncc - floor) / (1 - floor), 0, 1)
 (`score_floor`, default 0). It has no mask, so the mask statistics (p_av, p_lambda, p_max) equal the
 score and the centre is the box centre. The same temporal
-post-processing as EAGLE turns the scores into the response track (done by the runner). Timings are
+post-processing as EAGLE turns the scores into the response track (done by eagle_cli/vq2d). Timings are
 CPU seconds per stage.
 """
 
@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from eagle_cli.config import EagleConfig
-from eagle_cli.model.api import LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.interfaces import LocalizationResult, ProgressFn, QueryInput
 
 _CHUNK = 32  # frames fetched from the cache per call
 

@@ -1,8 +1,9 @@
 """AMM: appearance-aware meta-learning memory (the segmentation branch's target model A_sigma).
 
-A_sigma(x) = x * sigma, sigma (D, C, K, K), learned by the steepest-descent engine (`optim.py`)
-on the AMM residual (`residuals.py`) over the memory bank (`memory.py`): N_init iterations from
-zero when the bank is built from the query, N_update iterations warm-started after each update.
+A_sigma(x) = x * sigma, sigma (D, C, K, K), learned by the steepest-descent engine
+(`learners/steepest_descent.py`) on the AMM residual (`learners/residuals.py`) over the memory bank
+(`memories/bank.py`): N_init iterations from zero when the bank is built from the query, N_update
+iterations warm-started after each update.
 
 Samples are square crops of a full frame's feature map around the predicted mask (paper's 1.5x
 crop with the 2.25 -> 1.44 -> 1.0 fallback), cut on the cell grid at native scale and zero padded
@@ -20,11 +21,15 @@ import numpy as np
 import torch
 
 from eagle_cli.config import AMMConfig
-from eagle_cli.model.filters import apply_filter, default_padding
-from eagle_cli.model.label_encoder import WeightFreeLabelEncoder, WeightFreeWeightEncoder
-from eagle_cli.model.memory import MemoryBank, choose_sample_crop, mask_bbox, mask_centroid
-from eagle_cli.model.optim import DescentResult, steepest_descent, steepest_descent_unrolled
-from eagle_cli.model.residuals import AMMResidual
+from eagle_cli.model.learners.filters import apply_filter, default_padding
+from eagle_cli.model.learners.residuals import AMMResidual
+from eagle_cli.model.learners.steepest_descent import (
+    DescentResult,
+    steepest_descent,
+    steepest_descent_unrolled,
+)
+from eagle_cli.model.memories.bank import MemoryBank, choose_sample_crop, mask_bbox, mask_centroid
+from eagle_cli.model.memories.label_encoder import WeightFreeLabelEncoder, WeightFreeWeightEncoder
 
 
 @dataclass

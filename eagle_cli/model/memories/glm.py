@@ -22,6 +22,7 @@ snapshots only; otherwise update on the bank including the newest dynamic snapsh
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -30,10 +31,14 @@ import torch
 import torch.nn.functional as F
 
 from eagle_cli.config import GLMConfig
-from eagle_cli.model.filters import apply_filter, default_padding, filter_output_offset
-from eagle_cli.model.memory import MemoryBank, mask_bbox, mask_centroid
-from eagle_cli.model.optim import DescentResult, steepest_descent, steepest_descent_unrolled
-from eagle_cli.model.residuals import GLMResidual
+from eagle_cli.model.learners.filters import apply_filter, default_padding, filter_output_offset
+from eagle_cli.model.learners.residuals import GLMResidual
+from eagle_cli.model.learners.steepest_descent import (
+    DescentResult,
+    steepest_descent,
+    steepest_descent_unrolled,
+)
+from eagle_cli.model.memories.bank import MemoryBank, mask_bbox, mask_centroid
 
 MIN_FACTOR, MAX_FACTOR = 0.15, 3.0
 
@@ -101,13 +106,14 @@ class LocalisationModel:
         self.cfg = cfg
         # learned y(d), sw(d) (`learned.DistanceLabelEncoder`); None = weight-free Gaussian / centre weight
         self.label_encoder = label_encoder
-        # training: unrolled iterations in the autograd graph (`iterates` keeps them), learned reg_lambda
+        # training: unrolled iterations in the autograd graph (`iterate_scores` reads them), learned
+        # reg_lambda
         self.differentiable = False
         # learned weights were trained through the unrolled steps, which never backtrack: inference with
         # them takes the same steps (False); the weight-free GLM keeps the monotone guard
         self.monotone = True
         self.reg_lambda: float | torch.Tensor = cfg.reg_lambda
-        self.iterates: list[torch.Tensor] = []
+        self._iterates: list[torch.Tensor] = []  # the last learning call's unrolled filters (differentiable)
         self.stride = stride
         self.k = cfg.filter_size
         self.p = default_padding(cfg.filter_size)
@@ -190,8 +196,8 @@ class LocalisationModel:
     def _descend(self, samples: list[GLMSample], x0: torch.Tensor, num_iter: int) -> torch.Tensor:
         module = self._residual(samples)
         if self.differentiable:
-            self.iterates = steepest_descent_unrolled(module, x0, num_iter)
-            return self.iterates[-1] if self.iterates else x0
+            self._iterates = steepest_descent_unrolled(module, x0, num_iter)
+            return self._iterates[-1] if self._iterates else x0
         self.last_result = steepest_descent(module, x0, num_iter, monotone=self.monotone)
         return self.last_result.x
 
@@ -248,6 +254,20 @@ class LocalisationModel:
             self.c = self._query_c.clone()
             self._calibrate()
         self.history = []
+
+    # -- training ----------------------------------------------------------------------------
+    def iterate_scores(self, feats: torch.Tensor, sample: GLMSample | None = None) -> Iterator[torch.Tensor]:
+        """Training (`differentiable`): the raw scores (1, 1, ho, wo) of every unrolled steepest-descent
+        iterate of the last learning call (`set_query` / `update`), in order, on one frame: on `sample`'s
+        window at its target's canonical scale (`make_sample`), or, without a sample (target absent), on
+        the whole frame `feats` (1, C, H, W, native cells) resampled by the query's factor. Lazily: each
+        iterate's scores are computed when taken, so a caller that reduces them one by one builds the
+        autograd graph in that order. Empty when the GLM is not differentiable (no steps are kept)."""
+        if not self._iterates:
+            return
+        x = sample.feat[None] if sample is not None else resample_features(feats, self.query_factor)[0]
+        for c in self._iterates:
+            yield apply_filter(x, c, self.p)
 
     # -- inference ---------------------------------------------------------------------------
     def calibrate(self, h: torch.Tensor) -> torch.Tensor:

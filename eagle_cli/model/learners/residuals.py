@@ -1,4 +1,4 @@
-"""Residual modules for the steepest-descent engine (`optim.py`): the AMM and GLM losses.
+"""Residual modules for the steepest-descent engine (`learners/steepest_descent.py`): the AMM and GLM losses.
 
 Both are written so that ``L = 1/2 ||r||^2 + reg/2 ||x||^2`` (the engine's convention):
 
@@ -22,7 +22,7 @@ import math
 
 import torch
 
-from eagle_cli.model.filters import apply_feat_transpose, apply_filter, default_padding
+from eagle_cli.model.learners.filters import apply_feat_transpose, apply_filter, default_padding
 
 
 class AMMResidual:
