@@ -71,7 +71,7 @@ def test_splatting_matches_brute_force(cell):
     rng = np.random.default_rng(0)
     img = rng.random((24, 32, 3)).astype(np.float32)
     bb = FHOGBackbone(BackboneConfig(fhog_cell=cell))
-    fast = bb._orientation_cells(img)
+    fast = bb.orientation_cells(img)
     slow = _brute_force_cells(img, cell, 9)
     # the brute force differs only where a pixel's angle sits within float error of a bin boundary
     close = np.isclose(fast, slow, rtol=1e-4, atol=1e-4)

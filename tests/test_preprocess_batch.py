@@ -227,7 +227,7 @@ def test_pool_workers_get_one_blas_thread_and_their_share_of_opencv(
     """Workers start with OPENBLAS_NUM_THREADS=1 unless the user set it (kept), the driver's environment
     is left as it was, and a clip task gives OpenCV the task's thread count (1 here)."""
     from eagle_cli.config import PreprocessConfig
-    from eagle_cli.preprocess.batch import _start_pool
+    from eagle_cli.preprocess.batch import start_worker_pool
     from eagle_cli.preprocess.jobs import clip_jobs_from_annotations
 
     if user_blas is None:
@@ -237,7 +237,7 @@ def test_pool_workers_get_one_blas_thread_and_their_share_of_opencv(
     make_set(tmp_path, videos, {"a": "good.mp4"})
     job = clip_jobs_from_annotations(json.loads((tmp_path / "vq.json").read_text()), "vq.json")[0]
     task = (job, tmp_path / "clips" / "a.mp4", tmp_path / "cache", PreprocessConfig().model_dump(), 1, 0.0)
-    pool, _ = _start_pool(1)
+    pool, _ = start_worker_pool(1)
     try:
         status, blas, cv_threads = pool.apply(_clip_in_worker, (task,))
     finally:

@@ -152,7 +152,7 @@ def run_jobs(
     ray = executor is not None and executor.is_ray
     pool = None
     if not ray and workers > 1 and len(jobs) > 1:  # start the workers now: they import while we prepare
-        pool = _start_pool(min(workers, len(jobs)))
+        pool = start_worker_pool(min(workers, len(jobs)))
     cpus = os.cpu_count() or 1
     threads = max(1, int(executor.cpus_per_task)) if ray else max(1, cpus // workers)
     if decoder_threads is not None:
@@ -187,8 +187,8 @@ def run_jobs(
         elif workers == 1:
             _run_serial(tasks, done, lambda n: progress.advance(t_frames, n), summary)
         else:
-            _run_pool(tasks, pool or _start_pool(1), done, lambda n: progress.advance(t_frames, n), summary,
-                      out)
+            _run_pool(tasks, pool or start_worker_pool(1), done, lambda n: progress.advance(t_frames, n),
+                      summary, out)
     for j in jobs:
         summary.results.append(by_uid.get(j.clip_uid) or ClipResult(
             j.clip_uid, "interrupted" if summary.interrupted else "not run",
@@ -253,7 +253,7 @@ def _run_serial(
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1"}
 
 
-def _start_pool(workers: int) -> tuple[Any, Any]:
+def start_worker_pool(workers: int) -> tuple[Any, Any]:
     """(pool, progress queue): spawned workers (no inherited threads or locks) that stay up for the run's
     clips; each gets a no-op first so that its imports start at once."""
     ctx = mp.get_context("spawn")

@@ -89,7 +89,7 @@ class FHOGBackbone:
         """(256,) int64 lookup: uint8 bin -> bin * stride (bin 2B wraps to 0)."""
         return (np.arange(256, dtype=np.int64) % (2 * self.bins)) * stride
 
-    def _orientation_cells(self, img: np.ndarray) -> np.ndarray:
+    def orientation_cells(self, img: np.ndarray) -> np.ndarray:
         """(H, W, 3) float32 RGB in [0, 1] -> (2B, H/cell, W/cell) bilinearly splatted gradient histograms."""
         h, w = img.shape[:2]
         c = self.cell
@@ -136,7 +136,7 @@ class FHOGBackbone:
         if h % self.cell or w % self.cell:
             raise ValueError(f"image side {h}x{w} is not a multiple of the cell size {self.cell}")
         arr = images.detach().to("cpu", torch.float32).permute(0, 2, 3, 1).contiguous().numpy()
-        cells = torch.from_numpy(np.stack([self._orientation_cells(a) for a in arr]))
+        cells = torch.from_numpy(np.stack([self.orientation_cells(a) for a in arr]))
         feats = self._normalise(cells)
         if self.color:
             colour = torch.from_numpy(np.stack([self._colour(a) for a in arr]))
