@@ -84,6 +84,9 @@ SETS = {
     "real_dev": "dev",  # the 7 default real plans (tuned on)
     "real_val": "val",  # 6 plans on 3 training sequences, for models trained without them
     "synth_dev": ("10", "100-150", "11"),  # 30 queries to choose settings on (the CI gate's seed)
+    # the tracking sequences (eagle_cli/datasets/real_tracking.py): real leave-and-return and small objects
+    "track_dev": "track:dev",  # 24 queries: ltmu_yamaha's first half, otb_lemming / coke / mountainbike
+    "track_heldout": "track:heldout",  # 32 queries: ltmu_yamaha's second half, otb_human3 / crossing / deer
 }
 
 
@@ -95,10 +98,14 @@ def make_dataset(root: Path, quick: bool, kind: str | None = None) -> Path:
     if isinstance(SETS[kind], str):
         import os
 
-        from eagle_cli.datasets import build_spliced_dataset
+        from eagle_cli.datasets import build_spliced_dataset, build_tracking_dataset
 
         real = Path(os.environ.get("EAGLE_SHARED", HERE.parent.parent / "shared")) / "data" / "real"
-        build_spliced_dataset(real, ds, seed=0, plan_set=SETS[kind])
+        plan_set = SETS[kind]
+        if plan_set.startswith("track:"):
+            build_tracking_dataset(real, ds, seed=0, plan_set=plan_set.removeprefix("track:"))
+        else:
+            build_spliced_dataset(real, ds, seed=0, plan_set=plan_set)
     else:
         clips, frames, seed = SETS[kind]
         # --workers 1: in-process generation (a spawned pool hung here once under heavy machine load)
@@ -209,6 +216,51 @@ def query_hit_rates(ann: Path, out: Path, threshold: float = 0.5) -> dict[str, f
     """Per query with GT frames in its search window: its share of hit frames (the per-query form of
     `frame_hit_rate`, for paired tests)."""
     return {k: h / t for k, (h, t) in query_frame_hits(ann, out, threshold).items() if t}
+
+
+BOX_SHARES = ("centre_in_box", "iou50", "iou50_given_centre")
+AREA_QUARTILES = ("area_ratio_q1", "area_ratio_median", "area_ratio_q3")
+
+
+def diagnostic_values(summary: dict) -> dict[str, tuple[float, str]]:
+    """eval.diagnostics.summarize_diagnoses -> metric suffix -> (value, unit): shares in %, AUCs and area
+    ratios as they are, counts of queries and frames."""
+    from eval.diagnostics import CAUSE_SLUGS, SIZE_BINS
+
+    w, n = summary["window"], max(1, summary["queries"])
+    values = {
+        "presence_auc": (summary["presence"]["auc"], "AUC"),  # mean over queries: the primary number
+        "presence_auc_pooled": (summary["presence"]["auc_pooled"], "AUC"),
+        "presence_auc_queries": (summary["presence"]["queries"], "queries"),
+        "window_precision": (100 * w["precision"], "%"),
+        "window_recall": (100 * w["recall"], "%"),
+        "window_precision_pooled": (100 * w["precision_pooled"], "%"),
+        "window_recall_pooled": (100 * w["recall_pooled"], "%"),
+        "window_empty": (w["empty_windows"], "queries"),
+    }
+    for part in ("all", *SIZE_BINS):
+        f = summary["frames"][part]
+        pre = "frames" if part == "all" else f"frames.{part}"
+        values[f"{pre}.gt_frames"] = (f["frames"], "frames")
+        values.update({f"{pre}.{k}": (100 * f[k], "%") for k in BOX_SHARES})
+        values.update({f"{pre}.{k}": (f[k], "ratio") for k in AREA_QUARTILES})
+    for cause, slug in CAUSE_SLUGS.items():
+        values[f"cause.{slug}"] = (100 * summary["causes"][cause] / n, "%")
+    return values
+
+
+def frame_truth_rows(ann: Path, out: Path, truth: Path, name: str, base: dict) -> list[dict]:
+    """Rows of the diagnostics against frame truth (eval/diagnostics.py) of the records of `out`: presence
+    AUC, window precision / recall, the per-GT-frame boxes overall and by object size, the failure
+    causes; `truth` is the dataset's frame_truth.json."""
+    from data_schemas.frame_truth import read_frame_truth
+    from eagle_cli.vq2d.diagnose import diagnose_run
+    from eval.diagnostics import summarize_diagnoses
+
+    queries = read_frame_truth(truth)["queries"]
+    diags = diagnose_run(json.loads(ann.read_text()), out, queries, str(truth))
+    values = diagnostic_values(summarize_diagnoses(list(diags.values())))
+    return [{**base, "metric": f"{name}.{k}", "value": float(v), "unit": u} for k, (v, u) in values.items()]
 
 
 def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = "eagle") -> list[dict]:
@@ -368,6 +420,9 @@ def run(
             rows.append({**base, "metric": f"{name}.gt_frame_hit50", "value": 100 * hit, "unit": "%"})
             for k, v in frame_outcomes(ds / "vq_val.json", out).items():
                 rows.append({**base, "metric": f"{name}.frames.{k}", "value": v, "unit": "%"})
+            truth = ds / "frame_truth.json"  # real sets: the target's presence in every frame
+            if truth.is_file():
+                rows += frame_truth_rows(ds / "vq_val.json", out, truth, name, base)
             for stage, ms in sorted(stages.items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
             ref_name = "eagle_trained" if name in TRAINED_VARIANTS else "eagle"

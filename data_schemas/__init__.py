@@ -3,7 +3,8 @@
 validate(obj, kind, source) -> model, raising InputError with one Problem per issue (file, JSON path
 like `videos[3].clips[0].annotations[1].query_sets["2"].response_track[5].width`, expected, found).
 load(path, kind) = read_json + validate. Kinds: vq2d_annotations, vq2d_predictions, vq3d_annotations,
-vq3d_results, vq2d_vq3d_mapping.
+vq3d_results, vq2d_vq3d_mapping. frame_truth.py: the per-frame truth file of the real-imagery sets
+(read_frame_truth, write_frame_truth).
 
 May import: eagle_cli.errors and eagle_cli.utils only.
 """
@@ -17,6 +18,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from data_schemas.errors import problems_from_validation
+from data_schemas.frame_truth import read_frame_truth, write_frame_truth
 from data_schemas.vq2d import VQ2DAnnotations, VQ2DPredictions
 from data_schemas.vq3d import VQ2DToVQ3DMapping, VQ3DAnnotations, VQ3DResults
 from eagle_cli.errors import InputError
@@ -117,5 +119,7 @@ __all__ = [
     "export_schemas",
     "json_schemas",
     "load",
+    "read_frame_truth",
     "validate",
+    "write_frame_truth",
 ]

@@ -19,6 +19,8 @@ Written layout (same as `eagle synth`, docs/CONTRACTS.md):
     OUT/vq_val.json              Ego4D VQ2D annotations (version "1.0.5"), validated before writing
     OUT/dataset.json             provenance: per clip, the source image of every clip frame, the segments,
                                  the response-track interval, the visual-crop frame
+    OUT/frame_truth.json         per query set, the object's presence and box in every clip frame
+                                 (data_schemas/frame_truth.py)
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from data_schemas.frame_truth import FRAME_TRUTH_FILE, frame_truth_key, write_frame_truth
 from eagle_cli.errors import InputError
 from eagle_cli.synth.annotate import box_record as synth_box_record
 from eagle_cli.utils.io import atomic_write_json, refuse_overwrite
@@ -270,23 +273,36 @@ class RealSources:
 
     def distractor_frame(self, sequence: str, i: int, size: tuple[int, int]) -> np.ndarray:
         """Distractor frame at `size` = (W, H): centre-cropped to that aspect ratio, then resized."""
-        img = self.image(sequence, i)
-        h0, w0 = img.shape[:2]
-        w, h = size
-        if (w0, h0) == (w, h):
-            return img
-        if w0 * h > h0 * w:  # too wide: crop columns
-            cw = int(round(h0 * w / h))
-            x0 = (w0 - cw) // 2
-            img = img[:, x0 : x0 + cw]
-        else:
-            ch = int(round(w0 * h / w))
-            y0 = (h0 - ch) // 2
-            img = img[y0 : y0 + ch]
-        return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        return fit_to_size(self.image(sequence, i), size)
+
+
+def fit_to_size(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H0, W0, 3) image -> (H, W, 3) for `size` = (W, H): centre-cropped to that aspect ratio, then resized
+    (INTER_AREA); returned unchanged when it already has that size."""
+    h0, w0 = img.shape[:2]
+    w, h = size
+    if (w0, h0) == (w, h):
+        return img
+    if w0 * h > h0 * w:  # too wide: crop columns
+        cw = int(round(h0 * w / h))
+        x0 = (w0 - cw) // 2
+        img = img[:, x0 : x0 + cw]
+    else:
+        ch = int(round(w0 * h / w))
+        y0 = (h0 - ch) // 2
+        img = img[y0 : y0 + ch]
+    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
 
 
 # ------------------------------------------------------------------------------------------- records
+def check_fps(fps: float) -> int:
+    """The written video's frame rate, a positive multiple of 5 -> how often each clip frame is written."""
+    repeat = fps / CLIP_FPS
+    if fps <= 0 or abs(repeat - round(repeat)) > 1e-9:
+        raise InputError(f"fps: expected a positive multiple of {CLIP_FPS:g}, found {fps!r}")
+    return int(round(repeat))
+
+
 def seeded_uuid(rng: np.random.Generator) -> str:
     import uuid
 
@@ -369,10 +385,7 @@ def build_spliced_dataset(
             (22 plans on the 11 DAVIS sequences kept out of all tuning) or "val" (6 plans on 3 training
             sequences, for models trained without them).
     """
-    repeat = fps / CLIP_FPS
-    if fps <= 0 or abs(repeat - round(repeat)) > 1e-9:
-        raise InputError(f"fps: expected a positive multiple of {CLIP_FPS:g}, found {fps!r}")
-    repeat_n = int(round(repeat))
+    repeat_n = check_fps(fps)
     if size is not None and (len(size) != 2 or any(int(v) <= 0 or int(v) % 2 for v in size)):
         raise InputError(f"size: expected (W, H) with positive even sides (H.264 yuv420p), found {size!r}")
     size = None if size is None else (int(size[0]), int(size[1]))
@@ -399,6 +412,7 @@ def build_spliced_dataset(
     rng = np.random.default_rng(seed)
     videos: list[dict[str, Any]] = []
     provenance: dict[str, Any] = {}
+    truth: dict[str, dict[str, list[Any]]] = {}
     for plan in plans:
         clip_uid, video_uid, ann_uid = seeded_uuid(rng), seeded_uuid(rng), seeded_uuid(rng)
         frames_src: list[tuple[str, int, bool]] = [
@@ -440,6 +454,10 @@ def build_spliced_dataset(
         videos.append(
             {"video_uid": video_uid, "split": SPLIT, "clips": [clip_record(clip_uid, n, annotation)]}
         )
+        truth[frame_truth_key(clip_uid, 0, "1")] = {
+            "present": [int(f in boxes) for f in range(n)],
+            "boxes": [[float(v) for v in boxes[f]] if f in boxes else None for f in range(n)],
+        }
         provenance[clip_uid] = {
             "name": plan.name,
             "object_title": plan.object_title,
@@ -484,5 +502,6 @@ def build_spliced_dataset(
         },
         indent=1,
     )
+    write_frame_truth(out / FRAME_TRUTH_FILE, truth)
     atomic_write_json(ann_path, annotations)
     return annotations

@@ -3,7 +3,8 @@
 Inputs: the challenge file PRED.json and its per-query records (PRED.json.queries/<clip>/<ai>_<q>.json,
 written by `eagle predict vq2d`; without them the page has the tables but no curves), the GT, and
 optionally the frame cache (visual crops, frame strips), a merged VQ3D results file (3D metrics and a
-top-down plot) and a second prediction file to compare against.
+top-down plot), a second prediction file to compare against, and frame truth (`frame_truth.json`, next
+to the GT by default: the diagnostics of eval/diagnostics.py, and presence shading on the score curves).
 """
 
 from __future__ import annotations
@@ -67,8 +68,58 @@ def _open_cache(cache_dir: Path | None, clip: str, caches: dict[str, Any]) -> tu
     return (None, str(got)) if isinstance(got, InputError) else (got, "")
 
 
+def frame_truth_path(frame_truth: PathLike | None, gt: PathLike) -> Path | None:
+    """The frame-truth file to use: the one given, else frame_truth.json next to the GT when it exists."""
+    from data_schemas.frame_truth import FRAME_TRUTH_FILE
+
+    if frame_truth is not None:
+        return Path(frame_truth)
+    near = Path(gt).parent / FRAME_TRUTH_FILE
+    return near if near.is_file() else None
+
+
+def query_key(q: Any) -> str:
+    """QuerySpec.key of a scored query (clip_uid/annotation_index_qset_id)."""
+    return f"{q.clip_uid}/{q.annotation_index}_{q.qset_id}"
+
+
+def _read_record(pred: Path, q: Any) -> dict[str, Any] | None:
+    from eagle_cli.vq2d.records import query_record_path
+
+    path = query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def frame_truth_diagnoses(path: Path, pred: Path, queries: list[Any]
+                          ) -> tuple[dict[int, Any], dict[int, Any]]:
+    """Read and check the frame truth against every scored query with a per-query record -> (query index
+    -> eval.diagnostics.QueryDiagnosis, query index -> its presence list). A bad file, a missing entry or
+    an entry shorter than the frames a record or GT track names raises one InputError listing them all."""
+    from data_schemas.frame_truth import read_frame_truth
+    from eagle_cli.vq2d.diagnose import diagnose_record, truth_problems
+
+    entries = read_frame_truth(path)["queries"]
+    diags, present, problems = {}, {}, []
+    for i, q in enumerate(queries):
+        record = _read_record(pred, q)
+        if record is None or not q.gt.get("response_track"):
+            continue
+        entry = entries.get(query_key(q))
+        bad = truth_problems(query_key(q), entry, record, q.gt, str(path))
+        problems += bad
+        if not bad:
+            diags[i] = diagnose_record(record, q.gt, entry["present"])
+            present[i] = entry["present"]
+    if problems:
+        raise InputError(f"{path}: frame truth does not cover the queries of the run", problems)
+    return diags, present
+
+
 def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
-                  caches: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
+                  caches: dict[str, Any], present: Any = None) -> tuple[dict[str, str], list[str]]:
     from eagle_cli.report import figures
     from eagle_cli.vq2d.records import query_record_path
 
@@ -93,7 +144,8 @@ def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, c
 
     crop_frame = (q.gt.get("visual_crop") or {}).get("frame_number")
     label = score_label(run_config(pred), record.get("method", "eagle"))
-    figures.score_curve_png(record, q.gt, post, crop_frame, img / f"{stem}_curve.png", label=label)
+    figures.score_curve_png(record, q.gt, post, crop_frame, img / f"{stem}_curve.png", label=label,
+                            present=present)
     images["curve"] = f"img/{stem}_curve.png"
     if cache is not None and figures.frame_strip_png(record, q.gt, cache, img / f"{stem}_strip.png"):
         images["strip"] = f"img/{stem}_strip.png"
@@ -108,9 +160,12 @@ def build_report(
     cache: PathLike | None = None,
     vq3d: PathLike | None = None,
     compare: PathLike | None = None,
+    frame_truth: PathLike | None = None,
     options: ReportOptions | None = None,
 ) -> Path:
-    """Write OUT/index.html and OUT/img/*.png; returns the index path. Bad inputs raise InputError."""
+    """Write OUT/index.html and OUT/img/*.png; returns the index path. Bad inputs raise InputError (the
+    GT, the predictions and the frame truth before anything is written). `frame_truth`: frame_truth.json
+    (default: the one next to `gt`, when it exists)."""
     from eval.bootstrap import bootstrap_vq2d
     from eval.report_io import LABELS, LABELS_3D
     from eval.run import evaluate_vq2d_files, evaluate_vq3d_file
@@ -131,6 +186,12 @@ def build_report(
     for r, c, q in zip(rows, cats, rep.per_query.queries, strict=True):
         r["category"] = c
         r["object_title"] = q.gt.get("object_title")
+    truth_path = frame_truth_path(frame_truth, gt)
+    diags, present = ({}, {}) if truth_path is None else frame_truth_diagnoses(truth_path, pred,
+                                                                               rep.per_query.queries)
+    for i, d in diags.items():
+        rows[i].update(cause=d.cause, presence_auc=d.presence_auc, window_precision=100 * d.precision,
+                       window_recall=100 * d.recall)
     img = out / "img"
     img.mkdir(parents=True, exist_ok=True)
     shown = panel_queries(rows, opt.panels)
@@ -145,6 +206,12 @@ def build_report(
     counts = Counter(cats)
     sections.append(("Failure categories", html.category_table({k: counts.get(k, 0) for k in CATEGORIES},
                                                                len(rows))))
+    if truth_path is not None:
+        from eval.diagnostics import summarize_diagnoses
+
+        summary = summarize_diagnoses([diags[i] for i in sorted(diags)])
+        sections.append(("Diagnostics against frame truth",
+                         html.diagnostics_section(summary, str(truth_path), len(rows))))
     if vq3d is not None:
         from eagle_cli.report.figures import vq3d_topdown_png
         from eagle_cli.utils.io import read_json
@@ -168,13 +235,14 @@ def build_report(
     sections.append((
         "Per query",
         "<p>Click a header to sort. Queries with a panel below are linked.</p>"
-        + html.query_table(rows, set(shown)),
+        + html.query_table(rows, set(shown), html.DIAGNOSTIC_COLUMNS if truth_path else ()),
     ))
     post, post_note = _postprocess_config(pred)
     caches: dict[str, Any] = {}
     panels = []
     for i in shown:
-        images, notes = _panel_images(rows[i], rep.per_query.queries[i], pred, img, post, cache_dir, caches)
+        images, notes = _panel_images(rows[i], rep.per_query.queries[i], pred, img, post, cache_dir, caches,
+                                      present.get(i))
         panels.append(html.panel(rows[i], images, "; ".join(notes)))
     for c in caches.values():
         if hasattr(c, "close"):
@@ -182,7 +250,9 @@ def build_report(
     what = "every query" if len(shown) == len(rows) else f"the {opt.panels} worst and {opt.panels} best"
     intro = (f"<p>{what} by stIoU. Score curve: raw score (grey), median filtered (blue), local maxima, "
              "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
-             "interval (green) and the predicted track (red). Frames: GT box green, prediction red.</p>")
+             "interval (green) and the predicted track (red)"
+             + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
+                if truth_path else "") + ". Frames: GT box green, prediction red.</p>")
     if post_note:
         intro += f'<p class="muted">{html.escape(post_note)}</p>'
     sections.append(("Query panels", intro + "".join(panels)))

@@ -89,10 +89,33 @@ QUERY_COLUMNS = (
 )
 
 
-def query_table(rows: list[dict[str, Any]], panel_ids: set[int]) -> str:
+# with frame truth: (key, header, type, digits) of the per-query diagnostics (eval/diagnostics.py)
+DIAGNOSTIC_COLUMNS = (
+    ("cause", "cause (frame truth)", "str", 0),
+    ("presence_auc", "presence AUC", "num", 3),
+    ("window_precision", "window precision %", "num", 1),
+    ("window_recall", "window recall %", "num", 1),
+)
+
+
+def _extra_cell(r: dict[str, Any], key: str, kind: str, digits: int) -> str:
+    """A diagnostic's cell; n/a (sorted first, as -1) where the query has none or it is undefined."""
+    v = r.get(key)
+    if kind == "str":
+        text = "n/a" if v is None else str(v)
+        cls = "cat-good" if v == "good" else "cat-bad" if v is not None else "muted"
+        return f'<td class="l {cls}" data-v="{escape(text)}">{escape(text)}</td>'
+    if v is None or v != v:  # NaN: no frame of a class, an empty window
+        return '<td data-v="-1" class="muted">n/a</td>'
+    return f'<td data-v="{float(v)!r}">{float(v):.{digits}f}</td>'
+
+
+def query_table(rows: list[dict[str, Any]], panel_ids: set[int], extra: tuple = ()) -> str:
+    """The sortable per-query table; `extra`: DIAGNOSTIC_COLUMNS (with frame truth) or none."""
+    columns = [*QUERY_COLUMNS, *((k, h, t) for k, h, t, _ in extra)]
     head = "".join(
         f'<th data-key="{k}" data-type="{t}"{" class=l" if t == "str" else ""}>{escape(h)}</th>'
-        for k, h, t in QUERY_COLUMNS
+        for k, h, t in columns
     )
     body = []
     for r in rows:
@@ -114,17 +137,72 @@ def query_table(rows: list[dict[str, Any]], panel_ids: set[int]) -> str:
             f'<td data-v="{r["rank"]}">{r["rank"]}</td>',
             f"<td class=l>{pred}</td>",
             f"<td class=l>{r['gt_start']}-{r['gt_end']}</td>",
+            *(_extra_cell(r, k, t, d) for k, _, t, d in extra),
         ]
         body.append(f"<tr>{''.join(cells)}</tr>")
     return (f'<table id="queries" class="sortable"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table>")
 
 
-def category_table(counts: dict[str, int], n: int) -> str:
+def category_table(counts: dict[str, int], n: int, what: str = "failure category") -> str:
     body = "".join(f"<tr><td class=l>{escape(k)}</td><td>{v}</td><td>{100.0 * v / n:.1f}</td></tr>"
                    for k, v in counts.items())
-    return ("<table><thead><tr><th class=l>failure category</th><th>queries</th><th>%</th></tr></thead>"
+    return (f"<table><thead><tr><th class=l>{escape(what)}</th><th>queries</th><th>%</th></tr></thead>"
             f"<tbody>{body}</tbody></table>")
+
+
+def _pct(v: float, digits: int = 1) -> str:
+    return "n/a" if v != v else f"{100.0 * v:.{digits}f}"
+
+
+def _num(v: float, digits: int = 3) -> str:
+    return "n/a" if v != v else f"{v:.{digits}f}"
+
+
+def diagnostics_section(summary: dict[str, Any], source: str, n_queries: int) -> str:
+    """eval.diagnostics.summarize_diagnoses -> the presence AUC and window table, the per-GT-frame box
+    table by object size and the cause table."""
+    from eval.diagnostics import CAUSES, SIZE_BINS, SIZE_LABELS
+
+    n, pres, w = summary["queries"], summary["presence"], summary["window"]
+    intro = (f"<p>Frame truth {escape(source)}: {n} of {n_queries} queries (those with a per-query "
+             "record). Presence AUC: the ROC AUC of the per-frame score, GT response-track frames against "
+             "the searched frames where the target is absent (earlier occurrences left out); the mean over "
+             f"queries is the primary number ({pres['queries']} queries have both kinds of frame), pooled "
+             "ranks every query's frames together. Window precision: share of the predicted window's frames "
+             "on the GT track; recall: share of the searched GT frames in the window; means over the queries "
+             "with a non-empty window, pooled = sums over every query.</p>")
+    head = "<tr><th class=l>diagnostic</th><th>mean over queries</th><th>pooled</th></tr>"
+    body = (f"<tr><td class=l>presence AUC</td><td>{_num(pres['auc'])}</td>"
+            f"<td>{_num(pres['auc_pooled'])}</td></tr>"
+            f"<tr><td class=l>window precision %</td><td>{_pct(w['precision'])}</td>"
+            f"<td>{_pct(w['precision_pooled'])}</td></tr>"
+            f"<tr><td class=l>window recall %</td><td>{_pct(w['recall'])}</td>"
+            f"<td>{_pct(w['recall_pooled'])}</td></tr>"
+            f"<tr><td class=l>empty windows (queries)</td><td>{w['empty_windows']}</td><td></td></tr>")
+    table = f'<table id="diag-summary"><thead>{head}</thead><tbody>{body}</tbody></table>'
+    bhead = ("<tr><th class=l>GT box size</th><th>GT frames</th><th>centre in box %</th>"
+             "<th>IoU &ge; 0.5 %</th><th>IoU &ge; 0.5 | centre in %</th><th>area ratio q1</th>"
+             "<th>median</th><th>q3</th></tr>")
+    brows = []
+    for part in ("all", *SIZE_BINS):
+        f = summary["frames"][part]
+        label = "all" if part == "all" else SIZE_LABELS[part]
+        brows.append(f"<tr><td class=l>{escape(label)}</td><td>{f['frames']}</td>"
+                     f"<td>{_pct(f['centre_in_box'])}</td><td>{_pct(f['iou50'])}</td>"
+                     f"<td>{_pct(f['iou50_given_centre'])}</td><td>{_num(f['area_ratio_q1'], 2)}</td>"
+                     f"<td>{_num(f['area_ratio_median'], 2)}</td><td>{_num(f['area_ratio_q3'], 2)}</td></tr>")
+    boxes = ("<h3>Per-frame boxes on the searched GT frames, by GT box area</h3>"
+             "<p>The per-frame box of the record (before the window is chosen) on every searched GT frame; "
+             "area ratio = predicted / GT area, over the frames with a box.</p>"
+             f'<table id="diag-boxes"><thead>{bhead}</thead><tbody>{"".join(brows)}</tbody></table>')
+    causes = ("<h3>Causes</h3><p>First rule that applies: missed (empty window); fired only where absent; "
+              "earlier occurrence (on the target, never on the GT track); ran into absent frames (on the GT "
+              "track, with more than 2 consecutive absent frames or over 25 % of its frames absent); loose "
+              "box (fewer than half of the overlap frames with IoU &ge; 0.5); good.</p>"
+              + category_table({c: summary["causes"][c] for c in CAUSES}, max(1, n), "cause")
+              .replace("<table>", '<table id="diag-causes">', 1))
+    return intro + table + boxes + causes
 
 
 def panel(r: dict[str, Any], images: dict[str, str], note: str) -> str:
@@ -134,6 +212,10 @@ def panel(r: dict[str, Any], images: dict[str, str], note: str) -> str:
     facts = (f"<b>{escape(r['category'])}</b>: tIoU {r['tiou']:.3f}, stIoU {r['stiou']:.3f}, "
              f"recovered {r['recovered_frames']}/{r['gt_frames']} GT frames, score {r['score']:.4f}, "
              f"rank {r['rank']}")
+    if "cause" in r:  # with frame truth
+        facts += (f"; frame truth: <b>{escape(r['cause'])}</b>, presence AUC {_num(r['presence_auc'])}, "
+                  f"window precision {_num(r['window_precision'], 1)} %, "
+                  f"recall {_num(r['window_recall'], 1)} %")
     imgs = []
     for key, alt, cls in (("crop", "visual crop", "crop"), ("curve", "score curve", ""),
                           ("strip", "frames with GT (green) and predicted (red) boxes", "")):

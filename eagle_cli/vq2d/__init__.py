@@ -9,6 +9,7 @@ challenge.py   the challenge prediction file (the one builder of its layout)
 run.py         `predict_vq2d`: the whole run (resume, worker pools, Ray, shards)
 merge.py       `eagle merge`: shard part files -> one prediction file
 plots.py       score curves and track overlays (`eagle plot vq2d`, and the report's pictures)
+diagnose.py    records + GT tracks + frame truth -> eval.diagnostics (bench rows, `eagle report`)
 provenance.py  the "weights: ..." line of a run
 
 May import: eagle_cli.model, eagle_cli.baselines, and the layers below them (preprocess, eval,

@@ -57,14 +57,24 @@ def no_detection_reason(record: dict[str, Any]) -> str | None:
     return "no detection: the frames around the chosen peak have no box"
 
 
+def present_runs(present: Any, last: int) -> list[tuple[int, int]]:
+    """Inclusive (start, end) runs of frames 0..last where `present` (one 0/1 per clip frame) is set."""
+    m = np.asarray(present, dtype=bool)[: max(0, last + 1)]
+    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
+    return [(int(a), int(b) - 1) for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1),
+                                                  strict=True)]
+
+
 def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ratio: float,
                      window_ratio: float, out: Path, peaks: dict[str, Any] | None = None,
-                     label: str = "score") -> None:
+                     label: str = "score", present: Any = None) -> None:
     """Raw and smoothed per-frame scores, the post-processing thresholds, predicted and GT intervals;
     `label` names the scores (SCORE_LABELS); a query without a detection says why on the plot.
 
     peaks: the post-processing info of `select_response_window` (peaks, surviving_peaks, peak_idx,
-    peak_reference; indexes into record["frames"]) to mark the local maxima and the chosen peak."""
+    peak_reference; indexes into record["frames"]) to mark the local maxima and the chosen peak.
+    present: frame truth, one 0/1 per clip frame; its present frames up to the query frame (every
+    occurrence of the target) are shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -72,6 +82,10 @@ def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ra
 
     frames = np.asarray(record["frames"], float)
     fig, ax = plt.subplots(figsize=(8, 2.6), dpi=100)
+    if present is not None:
+        for k, (a, b) in enumerate(present_runs(present, int(record["query_frame"]))):
+            ax.axvspan(a - 0.5, b + 0.5, color="gold", alpha=0.3, lw=0,
+                       label="target present (frame truth)" if k == 0 else None)
     if gt is not None:
         ax.axvspan(gt[0] - 0.5, gt[1] + 0.5, color="tab:green", alpha=0.25, label="GT response track")
     track = record["response_track"]["bboxes"]
