@@ -7,6 +7,7 @@
 #   make bench-quick [UPDATE=1] - small benchmarks into bench/results/quick/ (UPDATE=1: the committed results)
 #   make regression-update - rerun the CI regression pipeline, rewrite its baseline and the docs that quote it
 #   make report-screenshot - rebuild docs/images/report_chromium.png (the report test's run, in chromium)
+#   make calibrate-presence - refit P(present) of postprocess.rule=presence on the dev sets (track_dev, real_dev)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -54,6 +55,16 @@ train-val: $(STAMP)
 
 regression-update: $(STAMP)
 	$(BIN)/python scripts/regression_update.py --variants
+
+CALIB_DIR ?= data/calibrate_presence
+
+.PHONY: calibrate-presence
+calibrate-presence: $(STAMP)
+	$(BIN)/python bench/bench_predict.py --dataset track_dev --variants eagle_presence --keep $(CALIB_DIR)/track_dev --workers 2
+	$(BIN)/python bench/bench_predict.py --dataset real_dev --variants eagle_presence --keep $(CALIB_DIR)/real_dev --workers 2
+	$(BIN)/python scripts/fit_presence.py --curve presence \
+		--set $(CALIB_DIR)/track_dev/synth $(CALIB_DIR)/track_dev/pred/eagle_presence.json --name track_dev \
+		--set $(CALIB_DIR)/real_dev/synth $(CALIB_DIR)/real_dev/pred/eagle_presence.json --name real_dev
 
 .PHONY: report-screenshot
 report-screenshot: $(STAMP)

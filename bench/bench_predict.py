@@ -33,6 +33,8 @@ VARIANTS: dict[str, list[str]] = {
     "eagle": [],
     "eagle_trained": ["fusion.checkpoint=default"],  # the shipped trained model, same backbone
     "eagle_forward_scan": ["schedule.scan=forward"],
+    # the crop's features matched over each whole frame as the presence curve, the calibrated window rule
+    "eagle_presence": ["fusion.presence=query_match", "postprocess.rule=presence"],
     "no_amm_memory": ["amm.enabled=false"],
     "no_glm_memory": ["glm.enabled=false"],
     "amm_query_fifo": ["amm.query_permanent=false"],

@@ -189,6 +189,11 @@ class FusionConfig(_Section):
         "against the query crop (model/verify.py), 's_conf' = the mask confidence (paper; meant for a "
         "trained decoder), 'geometric' = sqrt(s_conf x verify)",
     )
+    presence: Literal["none", "query_match"] = Field(
+        "none", description="a per-frame presence curve beside the ranking score: 'query_match' = the "
+        "visual crop's backbone features matched over the whole frame (cosine, multi-scale, the settings "
+        "of `template`), the curve `postprocess.rule=presence` reads; 'none' = not computed"
+    )
     verify_scales: tuple[float, ...] = Field(
         (0.8, 1.0, 1.25), description="template sizes tried by the check, relative to the detection's size"
     )
@@ -236,6 +241,27 @@ class PostprocessConfig(_Section):
         "nearest",
         description="window frames without a box: copy the nearest valid box ('nearest') or shrink the "
         "window to the run of valid boxes around the peak ('shrink')",
+    )
+    rule: Literal["relative", "presence"] = Field(
+        "relative",
+        description="the window rule: 'relative' = the paper's (peaks above peak_ratio x max, grown while "
+        ">= window_ratio x peak); 'presence' = the most recent run of frames whose calibrated P(present) "
+        ">= presence_threshold, bridging at most absent_gap absent-looking frames (vq2d/postprocess.py)",
+    )
+    presence_slope: float = Field(
+        5.5081, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
+        "query's own two-class scale (`make calibrate-presence` fits slope and offset on the dev sets)"
+    )
+    presence_offset: float = Field(1.1235, description="the offset of that calibration")
+    presence_threshold: float = Field(
+        0.5, gt=0.0, lt=1.0, description="frames at or above this P(present) look present"
+    )
+    presence_extend: float = Field(
+        0.3, gt=0.0, lt=1.0, description="rule=presence: an occurrence is a run of frames at or above this "
+        "P(present) holding at least one frame at or above presence_threshold (hysteresis; = threshold: off)"
+    )
+    absent_gap: int = Field(
+        2, ge=0, description="rule=presence: the longest run of absent-looking frames a window may bridge"
     )
 
     @field_validator("median_window")

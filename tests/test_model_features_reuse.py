@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from eagle_cli.baselines.feature_template import cosine_map
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.features import ClipFeatures, aligned_batches
+from eagle_cli.model.query_match import cosine_map
 from eagle_cli.vq2d.queries import iter_query_specs
 from eagle_cli.vq2d.records import record_path
 from eagle_cli.vq2d.workers import group_by_clip

@@ -19,17 +19,9 @@ import numpy as np
 
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.interfaces import LocalizationResult, ProgressFn, QueryInput
+from eagle_cli.model.query_match import ncc_to_score
 
 _CHUNK = 32  # frames fetched from the cache per call
-
-
-def ncc_to_score(ncc: float, floor: float) -> float:
-    """NCC in [-1, 1] -> score in [0, 1]: clip((ncc - floor) / (1 - floor), 0, 1).
-
-    A floor sharpens the curve for the 0.8 / 0.7 ratios of the post-processing. On the quick synth set
-    (9 queries) floors 0.3 / 0.5 / 0.6 lowered tAP25 from 0.31 to 0.13 / 0.06 / 0.02, so the default is 0.
-    """
-    return float(np.clip((ncc - floor) / max(1.0 - floor, 1e-6), 0.0, 1.0))
 
 
 class TemplateLocalizer:
@@ -109,9 +101,12 @@ class TemplateLocalizer:
         return box_only_result(scores, boxes, timings)
 
 
-def box_only_result(scores: np.ndarray, boxes: np.ndarray, timings: dict[str, float]) -> LocalizationResult:
+def box_only_result(
+    scores: np.ndarray, boxes: np.ndarray, timings: dict[str, float], presence: np.ndarray | None = None
+) -> LocalizationResult:
     """A maskless localizer's result for frames 0..n-1: scores (n,), boxes (n, 4) xyxy letterboxed; the
-    mask statistics (p_av, p_lambda, p_max) equal the score and the centre is the box centre."""
+    mask statistics (p_av, p_lambda, p_max) equal the score and the centre is the box centre; `presence`
+    (n,) the per-frame presence curve when the localizer has one (None: it has none)."""
     n = len(scores)
     centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2], axis=1)
     return LocalizationResult(
@@ -123,4 +118,5 @@ def box_only_result(scores: np.ndarray, boxes: np.ndarray, timings: dict[str, fl
         p_lambda=scores.copy(),
         p_max=scores.copy(),
         timings=timings,
+        presence=presence,
     )

@@ -6,6 +6,8 @@
 - `memories/`: the AMM and the GLM, their memory bank and the AMM's label / weight encoders;
 - `learners/`: the one steepest-descent engine both memories learn with, its residuals and filter ops;
 - `fusion` (both branches -> p, mask, box, s_conf) and `verify` (the check against the query crop);
+- `query_match`: the visual crop's features matched over whole frames (cosine, multi-scale): the
+  feature-template baseline's core and EAGLE's presence curve (`fusion.presence=query_match`);
 - `learned` (the torch modules `eagle train` learns) and `checkpoint` (their file: format, read, write);
 - `localizer`: EagleLocalizer (`initialize`, the per-frame `step`, `track`, `update_memory`, `localize`).
 

@@ -71,6 +71,10 @@ class LocalizationResult:
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
     s_conf: np.ndarray | None = None  # (n,) EAGLE's mask confidence (None: the localizer has none)
     verify: np.ndarray | None = None  # (n,) verification score v (NaN where not computed)
+    # (n,) per-frame presence curve in [0, 1] (the crop's features matched over the whole frame,
+    # model/query_match.py): EAGLE with fusion.presence="query_match" and the feature template fill it;
+    # None: not computed
+    presence: np.ndarray | None = None
 
 
 ProgressFn = Callable[[int], None]  # called with the number of frames just processed

@@ -12,6 +12,9 @@
    uses (`cfg.fusion.score`: s_conf, the verification v of `verify.py`, or sqrt(s_conf x v), the
    default); the candidate with the best ranking score is the frame's detection. A scan that finds
    no box in any frame is run once more with the lower GLM floor `glm.rescan_floor`.
+   With `fusion.presence = "query_match"` each batch's raw backbone features also give a presence curve:
+   the visual crop's features matched over the whole frame (`query_match.py`; bit for bit the feature
+   template's score), timed as the stage "presence"; EAGLE's boxes and scores do not use it.
 3. update_memory (online schedule): on update frames (every processed frame for the first
    `dense_frames`, then every `sparse_every`), a confident (s_conf >= admit_conf), verified
    (v >= admit_verify, when the ranking score computes v), sharp (not blur-flagged) result is
@@ -55,6 +58,7 @@ from eagle_cli.model.memories.amm import AppearanceModel, augment_query
 from eagle_cli.model.memories.bank import admits, mask_bbox
 from eagle_cli.model.memories.glm import GLMResponse, LocalisationModel, target_size_cells
 from eagle_cli.model.memories.label_encoder import WeightFreeWeightEncoder
+from eagle_cli.model.query_match import QueryMatcher
 from eagle_cli.model.verify import crop_patch, verify_detection
 
 MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
@@ -467,6 +471,11 @@ class EagleLocalizer:
         t0 = time.process_time()
         st = self.initialize(query)
         timings["init"] = time.process_time() - t0
+        matcher: QueryMatcher | None = None
+        if cfg.fusion.presence == "query_match":
+            tp = time.process_time()
+            matcher = QueryMatcher.from_query(self.backbone, query, cfg.template)
+            timings["presence"] = time.process_time() - tp
         order = list(range(query.query_frame))
         if cfg.schedule.scan == "backward":
             order.reverse()
@@ -474,6 +483,7 @@ class EagleLocalizer:
         boxes = np.full((n, 4), np.nan)
         centers = np.full((n, 2), np.nan)
         scores, s_conf, verify, p_av, p_lam, p_max = (np.zeros(n) for _ in range(6))
+        presence = None if matcher is None else np.zeros(n)
         blur = np.asarray(query.frames.blur_flags, bool)
         start = 0
         # batches inside aligned blocks: a block's features are computed once per clip (ClipFeatures)
@@ -487,6 +497,10 @@ class EagleLocalizer:
             t2 = time.process_time()
             timings["read"] = timings.get("read", 0.0) + t1 - t
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1
+            if matcher is not None and presence is not None:
+                # the feature template's score on the same raw features (model/query_match.py)
+                presence[start : start + len(idx)] = matcher.match(raw)[0]
+                timings["presence"] += time.process_time() - t2
             for j, fno in enumerate(idx):
                 i = start + j
                 outs, peak = self.track(feats[j : j + 1], timings)
@@ -525,4 +539,5 @@ class EagleLocalizer:
             timings=timings,
             s_conf=s_conf[sort],
             verify=verify[sort],
+            presence=None if presence is None else presence[sort],
         )

@@ -52,7 +52,7 @@ def truth_problems(key: str, entry: Mapping[str, Any] | None, record: Mapping[st
 
 
 def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: Any) -> QueryDiagnosis:
-    """One query: its record (frames, scores, boxes, response_track), its GT query set and its
+    """One query: its record (frames, scores or presence, boxes, response_track), its GT query set and its
     presence list (one 0/1 per clip frame, long enough: truth_problems)."""
     boxes = np.asarray([[np.nan] * 4 if b is None else b for b in record["boxes"]], dtype=np.float64)
     bb = record["response_track"]["bboxes"]
@@ -62,7 +62,9 @@ def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: A
     gt_frames = [int(b["frame_number"]) for b in rt]
     xywh = np.asarray([[float(b[k]) for k in XYWH] for b in rt], dtype=np.float64).reshape(-1, 4)
     gt_boxes = np.concatenate([xywh[:, :2], xywh[:, :2] + xywh[:, 2:]], axis=1)
-    scores = [np.nan if v is None else float(v) for v in record["scores"]]
+    # the presence AUC is of the curve the window rule reads: a run's presence curve when it has one
+    curve = record["presence"] if record.get("presence") is not None else record["scores"]
+    scores = [np.nan if v is None else float(v) for v in curve]
     return diagnose_query(record["frames"], np.nan_to_num(scores, nan=0.0), boxes, window, wboxes,
                           gt_frames, gt_boxes, np.asarray(present, dtype=bool), frame_area(qs))
 

@@ -21,6 +21,10 @@ Fallbacks (recorded in `info["fallback"]`):
 - a flat non-zero curve is one plateau, hence one peak: the window covers all of it ("flat");
 - a single processed frame with a non-zero score is its own window ("single_frame").
 Missing boxes inside the window (NaN rows) are handled by `fill_window_boxes` (`missing_box`).
+
+`rule = presence` replaces steps 3-5 (`select_presence_window`): the curve is calibrated per query to
+P(present) and the window is the most recent run of present-looking frames, never bridging more than
+`absent_gap` absent-looking ones.
 """
 
 from __future__ import annotations
@@ -127,6 +131,126 @@ def select_response_window(
     return lo, hi, peak, smoothed, info
 
 
+def two_class_split(x: np.ndarray) -> tuple[float, float, float]:
+    """(n,) finite values -> (t, low mean, high mean): Otsu's split, the threshold t that maximises the
+    between-class variance n_lo n_hi (m_hi - m_lo)^2 with the low class x <= t; (x[0], x[0], x[0]) for
+    fewer than two distinct values. O(n log n)."""
+    v = np.sort(np.asarray(x, dtype=np.float64))
+    n = v.size
+    if n == 0:
+        raise ValueError("two_class_split needs at least one value")
+    last = np.nonzero(np.diff(v) > 0)[0]  # the low class may end after index k only where values change
+    if last.size == 0:
+        return float(v[0]), float(v[0]), float(v[0])
+    csum = np.cumsum(v)
+    k = last + 1  # sizes of the low class
+    m_lo = csum[last] / k
+    m_hi = (csum[-1] - csum[last]) / (n - k)
+    between = k * (n - k) * (m_hi - m_lo) ** 2
+    b = int(np.argmax(between))  # the first maximum: the lowest such threshold
+    return float(v[last[b]]), float(m_lo[b]), float(m_hi[b])
+
+
+def curve_units(
+    smoothed: np.ndarray,
+    frames: np.ndarray,
+    cfg: PostprocessConfig,
+    crop_frame: int | None = None,
+) -> tuple[np.ndarray, dict[str, float]]:
+    """(n,) smoothed per-frame scores of one query -> (n,) u, each frame on its query's own scale, and the
+    split used: t, m_lo, m_hi = two_class_split of the frames more than `crop_exclusion` frames from the
+    visual-crop frame (all frames when fewer than 2 are that far: the crop's own occurrence matches
+    trivially and would pull the split up); u = (s - (m_lo + m_hi) / 2) / (m_hi - m_lo): the class means
+    sit at -1/2 and +1/2; u = 0 when the curve has one value."""
+    s = np.asarray(smoothed, dtype=np.float64)
+    fr = np.asarray(frames, dtype=np.int64)
+    use = np.ones(s.shape, dtype=bool)
+    if crop_frame is not None and cfg.crop_exclusion >= 0:
+        far = np.abs(fr - int(crop_frame)) > cfg.crop_exclusion
+        if far.sum() >= 2:
+            use = far
+    t, m_lo, m_hi = two_class_split(s[use])
+    spread = m_hi - m_lo
+    u = (s - 0.5 * (m_lo + m_hi)) / spread if spread > 0 else np.zeros_like(s)
+    return u, {"split": t, "low_mean": m_lo, "high_mean": m_hi}
+
+
+def presence_probability(
+    smoothed: np.ndarray,
+    frames: np.ndarray,
+    cfg: PostprocessConfig,
+    crop_frame: int | None = None,
+) -> tuple[np.ndarray, dict[str, float]]:
+    """(n,) smoothed per-frame scores of one query -> (n,) calibrated P(present) = sigmoid(presence_slope
+    x u + presence_offset) with u from `curve_units`, and the split used."""
+    u, split = curve_units(smoothed, frames, cfg, crop_frame)
+    return 1.0 / (1.0 + np.exp(-(cfg.presence_slope * u + cfg.presence_offset))), split
+
+
+def present_runs(present: np.ndarray, frames: np.ndarray, gap: int) -> list[tuple[int, int]]:
+    """(n,) bool, (n,) ascending frame numbers -> inclusive index runs of present frames; two runs are
+    one when at most `gap` frames lie between them and the frame numbers there are consecutive."""
+    runs: list[list[int]] = []
+    for i in np.nonzero(np.asarray(present, dtype=bool))[0]:
+        i = int(i)
+        if runs and i - runs[-1][1] - 1 <= gap and frames[i] - frames[runs[-1][1]] == i - runs[-1][1]:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return [(a, b) for a, b in runs]
+
+
+def select_presence_window(
+    frames: np.ndarray,
+    scores: np.ndarray,
+    cfg: PostprocessConfig,
+    query_frame: int,
+    crop_frame: int | None = None,
+) -> tuple[int, int, float, np.ndarray, dict[str, Any]]:
+    """`postprocess.rule = presence`: the most recent occurrence that looks present.
+
+    Same inputs and outputs as `select_response_window`. The median-filtered curve is calibrated to
+    P(present) (`presence_probability`); frames with P >= presence_extend look present; runs of them
+    separated by at most `absent_gap` absent-looking frames are one occurrence, kept when one of its
+    frames reaches presence_threshold (hysteresis: a weak frame extends an occurrence, never starts one);
+    the window is the most recent occurrence (a later weak occurrence beats an earlier strong one once it
+    passes the threshold),
+    so it never spans more than `absent_gap` absent-looking frames. The query score is the window's mean
+    P, comparable across queries. No frame passes: the single most likely frame ("none_present")."""
+    frames = np.asarray(frames, dtype=np.int64)
+    scores = np.asarray(scores, dtype=np.float64)
+    if frames.shape != scores.shape:
+        raise ValueError(f"frames {frames.shape} and scores {scores.shape} differ")
+    if np.any(np.diff(frames) <= 0):
+        raise ValueError("frames must be strictly ascending")
+    n = int(np.searchsorted(frames, query_frame, side="left"))
+    smoothed = np.full(frames.shape, np.nan)
+    s = median_smooth(scores[:n], cfg.median_window, cfg.median_edge)
+    smoothed[:n] = s
+    info: dict[str, Any] = {"fallback": None, "peak_idx": None, "peaks": [], "surviving_peaks": []}
+    if n == 0:
+        info["fallback"] = "no_frames"
+        return 0, -1, 0.0, smoothed, info
+    if float(s.max()) <= 0.0:
+        info["fallback"] = "no_signal"
+        return 0, -1, 0.0, smoothed, info
+    p, split = presence_probability(s, frames[:n], cfg, crop_frame)
+    info.update(split)
+    low = min(cfg.presence_extend, cfg.presence_threshold)
+    runs = [
+        (a, b) for a, b in present_runs(p >= low, frames[:n], cfg.absent_gap)
+        if float(p[a : b + 1].max()) >= cfg.presence_threshold
+    ]
+    if runs:
+        lo, hi = runs[-1]
+    else:
+        info["fallback"] = "none_present"
+        lo = hi = int(np.argmax(p))
+    info["peak_idx"] = lo + int(np.argmax(p[lo : hi + 1]))
+    info["surviving_peaks"] = [int(b) for _, b in runs]
+    return lo, hi, float(np.mean(p[lo : hi + 1])), smoothed, info
+
+
 def fill_window_boxes(
     boxes: np.ndarray, start: int, end: int, peak_idx: int | None, mode: str
 ) -> tuple[int, int, np.ndarray]:
@@ -182,9 +306,8 @@ def response_track(
     (with `window_idx` = [lo, hi], the final inclusive window; hi < lo when empty).
 
     frames (n,) ascending, scores (n,), boxes (n, 4) xyxy original pixels with NaN rows."""
-    lo, hi, peak, smoothed, info = select_response_window(
-        frames, scores, cfg, spec.query_frame, crop_frame_of(spec)
-    )
+    select = select_presence_window if cfg.rule == "presence" else select_response_window
+    lo, hi, peak, smoothed, info = select(frames, scores, cfg, spec.query_frame, crop_frame_of(spec))
     lo, hi, win = fill_window_boxes(boxes, lo, hi, info["peak_idx"], cfg.missing_box)
     if hi < lo:
         peak = 0.0  # nothing to show: an empty track must not rank high

@@ -125,11 +125,14 @@ def make_record(
     p_stats = {k: np.asarray(getattr(res, k), dtype=np.float64)[order] for k in ("p_av", "p_lambda", "p_max")}
     extra = {
         k: [None if not np.isfinite(v) else float(v) for v in np.asarray(getattr(res, k), np.float64)[order]]
-        for k in ("s_conf", "verify")
+        for k in ("s_conf", "verify", "presence")
         if getattr(res, k, None) is not None
     }
     t0 = time.process_time()
-    track, smoothed, info = response_track(frames, scores, boxes, cfg.postprocess, spec, w, h)
+    curve = scores
+    if cfg.postprocess.rule == "presence" and getattr(res, "presence", None) is not None:
+        curve = np.nan_to_num(np.asarray(res.presence, dtype=np.float64)[order], nan=0.0)
+    track, smoothed, info = response_track(frames, curve, boxes, cfg.postprocess, spec, w, h)
     lo, hi = info["window_idx"]
     timings = {
         **{k: float(v) for k, v in res.timings.items()},

@@ -1,0 +1,153 @@
+"""The visual crop's backbone features matched over whole frames: a per-frame score and box.
+
+The core of the feature-template baseline (`baselines/feature_template.py`, which is a thin user of this
+module) and of EAGLE's presence curve (`fusion.presence = "query_match"`, `localizer.py`): both match the
+same crop against the same raw backbone features, so the two curves are one computation.
+
+Per query (`QueryMatcher.from_query` / `from_features`): mu = per-channel mean of the crop frame's features
+(inside the letterbox's valid area); the template T is (F_crop - mu) inside the crop box's cells. Both T
+and every frame's features are first resampled by one factor r <= 1 so that T's longer side spans at most
+`template.feature_cells` cells (the correlation cost would otherwise grow with the square of the object's
+size), then T is resampled (bilinear) to each scale of `template.scales`.
+Per frame (`QueryMatcher.match`), with G = F_frame - mu, the score map at window position p is the cosine
+<T, G_p> / (||T|| ||G_p||) (valid correlation, no padding); the best position and scale give the frame's
+box (the crop box scaled by the template's actual resampling factor, centred on the window) and score =
+clip((cos - floor) / (1 - floor), 0, 1) (`template.score_floor`); a frame no template fits scores 0 with
+a NaN box. Boxes are xyxy letterboxed pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from eagle_cli.config import TemplateConfig
+from eagle_cli.geometry.letterbox import Letterbox
+from eagle_cli.model.features import frames_to_tensor
+from eagle_cli.model.interfaces import Backbone, QueryInput
+
+
+def ncc_to_score(ncc: float, floor: float) -> float:
+    """NCC (or cosine) in [-1, 1] -> score in [0, 1]: clip((ncc - floor) / (1 - floor), 0, 1).
+
+    A floor sharpens the curve for the 0.8 / 0.7 ratios of the post-processing. On the quick synth set
+    (9 queries) floors 0.3 / 0.5 / 0.6 lowered tAP25 from 0.31 to 0.13 / 0.06 / 0.02, so the default is 0.
+    """
+    return float(np.clip((ncc - floor) / max(1.0 - floor, 1e-6), 0.0, 1.0))
+
+
+def cosine_map(feat: torch.Tensor, template: torch.Tensor) -> torch.Tensor:
+    """feat (C, H, W), template (C, h, w) -> (H - h + 1, W - w + 1) cosine of the template with each
+    window of feat (0 where the window or the template has no energy)."""
+    num = F.conv2d(feat[None], template[None])[0, 0]
+    energy = F.conv2d((feat * feat).sum(0)[None, None], torch.ones(1, 1, *template.shape[-2:]))[0, 0]
+    den = torch.sqrt(energy.clamp(min=0)) * torch.linalg.vector_norm(template)
+    return torch.where(den > 1e-12, num / den.clamp(min=1e-12), torch.zeros_like(num))
+
+
+@dataclass
+class QueryMatcher:
+    """One query's templates, matched against frames' raw backbone features (`match`)."""
+
+    mu: torch.Tensor  # (C,) per-channel mean of the crop frame's valid area, subtracted everywhere
+    r: float  # the feature resampling factor (<= 1) of frames and templates
+    templates: list[tuple[torch.Tensor, float]]  # [(template (C, h, w) on the resampled grid, its factor
+    #   relative to the crop box)], one per scale of template.scales
+    crop_wh: tuple[float, float]  # (w, h) of the crop box, letterboxed pixels
+    stride: int  # letterboxed pixels per native feature cell
+    score_floor: float
+
+    @classmethod
+    @torch.no_grad()
+    def from_query(cls, backbone: Backbone, query: QueryInput, template_cfg: TemplateConfig) -> QueryMatcher:
+        """The matcher of `query`: the crop frame (S, S, 3) through `backbone` alone (a batch of one),
+        then `from_features`."""
+        f0 = backbone(frames_to_tensor(query.crop_frame[None])).float().cpu()[0]
+        return cls.from_features(f0, query.frames.letterbox, query.crop_box, backbone.stride, template_cfg)
+
+    @classmethod
+    @torch.no_grad()
+    def from_features(
+        cls,
+        crop_feats: torch.Tensor,
+        letterbox: Letterbox,
+        crop_box: np.ndarray,
+        stride: int,
+        template_cfg: TemplateConfig,
+    ) -> QueryMatcher:
+        """crop_feats (C, G, G) raw features of the crop frame, its letterbox (the valid area the mean is
+        taken over), crop_box (4,) xyxy letterboxed pixels, stride (pixels per cell) -> the matcher."""
+        st = stride
+        f0 = crop_feats
+        lb = letterbox
+        grid = f0.shape[-1]
+        ys = slice(int(lb.pad_y // st), int(np.ceil((lb.pad_y + lb.new_h) / st)))
+        xs = slice(int(lb.pad_x // st), int(np.ceil((lb.pad_x + lb.new_w) / st)))
+        mu = f0[:, ys, xs].mean(dim=(-2, -1))
+        x1, y1, x2, y2 = (float(v) / st for v in crop_box)
+        c0, r0 = int(np.clip(np.floor(x1), 0, grid - 1)), int(np.clip(np.floor(y1), 0, grid - 1))
+        c1, r1 = int(np.clip(np.ceil(x2), c0 + 1, grid)), int(np.clip(np.ceil(y2), r0 + 1, grid))
+        base = (f0 - mu[:, None, None])[:, r0:r1, c0:c1]
+        r = min(1.0, template_cfg.feature_cells / max(base.shape[1:]))
+        if r < 1.0:
+            h0, w0 = base.shape[1:]
+            base = F.interpolate(base[None], size=(max(1, round(h0 * r)), max(1, round(w0 * r))),
+                                 mode="bilinear", align_corners=False, antialias=True)[0]
+            r_y, r_x = base.shape[1] / h0, base.shape[2] / w0
+        else:
+            r_y = r_x = 1.0
+        grid = max(1, round(grid * r))
+        temps = []
+        for sc in template_cfg.scales:
+            h = int(np.clip(round(base.shape[1] * sc), 1, grid))
+            w = int(np.clip(round(base.shape[2] * sc), 1, grid))
+            t = base if (h, w) == base.shape[1:] else F.interpolate(
+                base[None], size=(h, w), mode="bilinear", align_corners=False
+            )[0]
+            temps.append((t, 0.5 * (h / base.shape[1] + w / base.shape[2])))
+        bw = float(crop_box[2] - crop_box[0])
+        bh = float(crop_box[3] - crop_box[1])
+        return cls(mu, 0.5 * (r_y + r_x), temps, (bw, bh), int(stride), float(template_cfg.score_floor))
+
+    @torch.no_grad()
+    def resample(self, raw_feats: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """raw_feats (B, C, H, W) -> (the centred features resampled by r (B, C, h, w), letterboxed pixels
+        per cell of that grid)."""
+        feats = raw_feats - self.mu[None, :, None, None]
+        native = feats.shape[3]
+        if self.r < 1.0:
+            size = (max(1, round(feats.shape[2] * self.r)), max(1, round(native * self.r)))
+            feats = F.interpolate(feats, size=size, mode="bilinear", align_corners=False, antialias=True)
+        return feats, self.stride * native / feats.shape[3]
+
+    @torch.no_grad()
+    def match_resampled(self, feats: torch.Tensor, st: float) -> tuple[np.ndarray, np.ndarray]:
+        """`resample`'s output -> (scores (B,) float64 in [0, 1], boxes (B, 4) float64 xyxy letterboxed
+        pixels, NaN rows where no template fits)."""
+        bw, bh = self.crop_wh
+        n = feats.shape[0]
+        scores = np.zeros(n)
+        boxes = np.full((n, 4), np.nan)
+        for k in range(n):
+            best, box = -np.inf, np.full(4, np.nan)
+            for t, factor in self.templates:
+                if t.shape[1] > feats.shape[2] or t.shape[2] > feats.shape[3]:
+                    continue
+                cos = cosine_map(feats[k], t)
+                v = float(cos.max())
+                if v > best:
+                    iy, ix = divmod(int(torch.argmax(cos)), cos.shape[-1])
+                    cx, cy = (ix + t.shape[2] / 2) * st, (iy + t.shape[1] / 2) * st
+                    w, h = bw * factor, bh * factor
+                    best, box = v, np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+            scores[k] = ncc_to_score(best, self.score_floor) if np.isfinite(best) else 0.0
+            boxes[k] = box
+        return scores, boxes
+
+    def match(self, raw_feats: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """raw_feats (B, C, H, W) raw backbone features of B frames (as `ClipFeatures.get` serves them) ->
+        (scores (B,) float64 in [0, 1], boxes (B, 4) float64 xyxy letterboxed pixels, NaN where none)."""
+        return self.match_resampled(*self.resample(raw_feats))
