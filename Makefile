@@ -1,5 +1,5 @@
 # eagle-vq: two commands set everything up.
-#   make test   - create .venv if needed, install, run the test suite
+#   make test   - create .venv if needed, install, check for the real test frames, run the test suite
 #   make demo   - create .venv if needed, install, run the main job on the bundled dataset
 #   make train-default - train the shipped EAGLE model from scratch (synth train split + real DAVIS)
 #   make train-val [SEED=0] - its recipe without the validation sequences, scored on them (a learning curve)
@@ -30,6 +30,8 @@ $(STAMP): pyproject.toml Makefile
 setup: $(STAMP)
 
 test: $(STAMP)
+	@# the real frames of ../shared/data/real (tests/shared_data.py): one message naming what is missing
+	@$(BIN)/python -m tests.shared_data
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
 

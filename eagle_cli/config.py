@@ -8,12 +8,25 @@ saved next to every prediction file for reproducibility.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from eagle_cli.errors import InputError, Problem
+
+# Every numeric key states the range the code can use (Field(ge=..., gt=..., le=..., lt=...), min_length
+# for lists); a value outside it is refused when the config loads, naming the key (`_problems`), and the
+# ranges are part of the JSON Schema (`eagle config show --schema`, docs/config.md).
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegativeFloat = Annotated[float, Field(ge=0)]
+SEED_MAX = 2**32 - 1  # numpy's legacy seeding and torch.manual_seed on every platform take 0 .. 2^32 - 1
+
+
+def _odd(key: str, v: int) -> int:
+    if v % 2 == 0:
+        raise ValueError(f"an odd number ({key} must be odd, got {v})")
+    return v
 
 
 class _Section(BaseModel):
@@ -53,100 +66,137 @@ class BackboneConfig(_Section):
         "stride-8 grid"
     )
     device: str = Field("cpu", description="torch device: cpu or cuda (runtime only, not in the config hash)")
-    image_size: int = Field(448, description="input side the ViT sees (448 -> 32x32 tokens at stride 14)")
-    fhog_cell: int = Field(
-        4, description="FHOG cell side in pixels (4: 112x112 cells at 448; 8 costs half, misses small items)"
+    image_size: int = Field(
+        448, ge=14, le=8192, description="input side the ViT sees (448 -> 32x32 tokens at stride 14)"
     )
-    fhog_bins: int = Field(9, description="contrast-insensitive orientations (18 sensitive = 2x)")
-    fhog_truncation: float = Field(0.2, description="clip of the normalised histogram (Felzenszwalb: 0.2)")
+    fhog_cell: int = Field(
+        4, ge=1,
+        description="FHOG cell side in pixels (4: 112x112 cells at 448; 8 costs half, misses small items)"
+    )
+    fhog_bins: int = Field(
+        9, ge=1, le=127, description="contrast-insensitive orientations (18 sensitive = 2x)"
+    )
+    fhog_truncation: float = Field(
+        0.2, gt=0, description="clip of the normalised histogram (Felzenszwalb: 0.2)"
+    )
     fhog_color: bool = Field(True, description="append per-cell Lab means and 8 soft colour-name channels")
-    fhog_color_weight: float = Field(1.0, description="scale of the colour channels relative to HOG")
-    batch_size: int = Field(16, description="frames per backbone call")
+    fhog_color_weight: float = Field(1.0, ge=0, description="scale of the colour channels relative to HOG")
+    batch_size: int = Field(16, ge=1, description="frames per backbone call")
 
 
 class MaskConfig(_Section):
     sam_weights: str | None = Field(None, description="SAM checkpoint; without it, GrabCut is used")
     sam_model_type: str = "vit_b"
-    prompt_box_ratio: float = Field(2.0 / 3.0, description="prompt box side / crop side (paper appendix)")
-    grabcut_iters: int = Field(5, description="OpenCV GrabCut iterations")
-    grabcut_margin: float = Field(
-        0.5, description="GrabCut works in the crop box grown by this fraction per side (sure background)"
+    prompt_box_ratio: float = Field(
+        2.0 / 3.0, gt=0, le=1, description="prompt box side / crop side (paper appendix)"
     )
-    grabcut_max_side: int = Field(320, description="GrabCut runs on the ROI downscaled to this longest side")
+    grabcut_iters: int = Field(5, ge=1, description="OpenCV GrabCut iterations")
+    grabcut_margin: float = Field(
+        0.5, ge=0,
+        description="GrabCut works in the crop box grown by this fraction per side (sure background)"
+    )
+    grabcut_max_side: int = Field(
+        320, ge=2, description="GrabCut runs on the ROI downscaled to this longest side"
+    )
     ring_label: Literal["probable_bg", "probable_fg"] = Field(
         "probable_bg", description="GrabCut label of the crop box outside the 2/3 prompt box"
     )
-    center_radius_ratio: float = Field(0.08, description="sure-foreground disc radius / crop box side")
-    min_area_ratio: float = Field(0.05, description="fallback if the mask covers < this of the prompt box")
-    max_area_ratio: float = Field(0.98, description="fallback if the mask covers > this of the crop box")
+    center_radius_ratio: float = Field(0.08, ge=0, description="sure-foreground disc radius / crop box side")
+    min_area_ratio: float = Field(
+        0.05, ge=0, description="fallback if the mask covers < this of the prompt box"
+    )
+    max_area_ratio: float = Field(
+        0.98, gt=0, description="fallback if the mask covers > this of the crop box"
+    )
 
 
 class AMMConfig(_Section):
     enabled: bool = Field(True, description="False = ablation 'w/o O_AMM' (query sample only)")
-    label_dim: int = Field(16, description="D, channels of the pseudo-label (LWL)")
-    kernel_size: int = Field(3, description="K of sigma in R^{KxKxCxD}")
-    n_init: int = 10
-    n_update: int = 3
-    reg_delta: float = Field(1e-2, description="delta, ridge weight on sigma")
-    capacity: int = Field(50, description="O_MAX")
-    admit_conf: float = Field(0.6, description="s_conf admission threshold")
+    label_dim: int = Field(16, ge=1, description="D, channels of the pseudo-label (LWL)")
+    kernel_size: int = Field(
+        3, ge=1, description="K of sigma in R^{KxKxCxD} (odd: A_sigma(F) keeps the size of F)"
+    )
+    n_init: int = Field(10, ge=0, description="steepest-descent iterations learning sigma from the query")
+    n_update: int = Field(3, ge=0, description="warm-started iterations per memory update")
+    reg_delta: float = Field(1e-2, gt=0, description="delta, ridge weight on sigma")
+    capacity: int = Field(50, ge=1, description="O_MAX")
+    admit_conf: float = Field(0.6, ge=0, le=1, description="s_conf admission threshold")
     admit_verify: float = Field(
         0.7,
+        ge=0,
+        le=1,
         description="and the verification v >= this to enter either memory (fusion.score verify/geometric; "
         "0 = off, the paper's rule): the weight-free s_conf alone admits mostly off-target frames",
     )
     query_permanent: bool = Field(True, description="False = ablation 'Q0 -> phi' (query replaceable FIFO)")
     use_modulator: bool = Field(True, description="False = ablation 'w/o P' (binary mask label)")
     use_reweighting: bool = Field(True, description="False = ablation 'w/o W' (W = 1)")
-    crop_area_ratios: tuple[float, ...] = Field((2.25, 1.44, 1.0), description="fallback chain")
-    max_pad_fraction: float = 0.5
-    augment_query: bool = True
-    n_augment: int = Field(4, description="augmented copies of the query (flip, translate, blur)")
-    flip: Literal["vertical", "horizontal"] = Field("vertical", description="query flip (paper: vertical)")
-    translate_frac: float = Field(0.15, description="max random shift of a query copy / box side")
-    blur_sigma: float = Field(1.5, description="Gaussian blur (pixels) of the blurred query copy")
-    min_mask_fraction: float = Field(
-        0.2, description="an initial mask covering less of the crop box is replaced by the box"
+    crop_area_ratios: tuple[PositiveFloat, ...] = Field(
+        (2.25, 1.44, 1.0), min_length=1, description="fallback chain"
     )
-    max_crop_cells: int = Field(32, description="larger sample crops are area-resampled to this side")
+    max_pad_fraction: float = Field(
+        0.5, ge=0, le=1, description="take the next crop ratio while more of the crop than this is padding"
+    )
+    augment_query: bool = True
+    n_augment: int = Field(4, ge=0, description="augmented copies of the query (flip, translate, blur)")
+    flip: Literal["vertical", "horizontal"] = Field("vertical", description="query flip (paper: vertical)")
+    translate_frac: float = Field(0.15, ge=0, description="max random shift of a query copy / box side")
+    blur_sigma: float = Field(1.5, gt=0, description="Gaussian blur (pixels) of the blurred query copy")
+    min_mask_fraction: float = Field(
+        0.2, ge=0, le=1, description="an initial mask covering less of the crop box is replaced by the box"
+    )
+    max_crop_cells: int = Field(32, ge=1, description="larger sample crops are area-resampled to this side")
+
+    @field_validator("kernel_size")
+    @classmethod
+    def _odd_kernel(cls, v: int) -> int:  # an even K makes A_sigma(F) one cell larger than the GLM map
+        return _odd("kernel_size", v)
 
 
 class GLMConfig(_Section):
     enabled: bool = Field(True, description="False = ablation 'w/o O_GLM' (no tracking branch memory)")
-    filter_size: int = Field(4, description="DCF spatial size (DiMP: 4x4)")
-    n_init: int = 10
-    n_update: int = 3
-    reg_lambda: float = Field(0.1, description="lambda in ||lambda c||^2")
-    capacity: int = 50
+    filter_size: int = Field(4, ge=1, description="DCF spatial size (DiMP: 4x4)")
+    n_init: int = Field(10, ge=0, description="steepest-descent iterations learning the DCF from the query")
+    n_update: int = Field(3, ge=0, description="warm-started iterations per memory update")
+    reg_lambda: float = Field(0.1, gt=0, description="lambda in ||lambda c||^2")
+    capacity: int = Field(50, ge=1, description="snapshots kept (static + dynamic)")
     static_permanent: bool = Field(True, description="False = ablation 'Q0 -> phi' (query replaceable FIFO)")
-    snapshot_scale: float = Field(1.5, description="isotropic scale of dynamic snapshots")
-    label_sigma_factor: float = Field(0.25, description="Gaussian sigma / target size, in feature cells")
-    high_response: float = Field(0.5, description="a frame 'responds' if its peak score >= this")
-    history_fail_ratio: float = Field(0.6, description="re-learn from the static snapshot above this")
-    target_cells: float = Field(
-        4.0, description="GLM works on features resampled so the query target spans this many cells"
+    snapshot_scale: float = Field(1.5, gt=0, description="isotropic scale of dynamic snapshots")
+    label_sigma_factor: float = Field(
+        0.25, gt=0, description="Gaussian sigma / target size, in feature cells"
     )
-    scales: tuple[float, ...] = Field(
-        (0.75, 1.0, 1.33), description="scale pyramid of the frame features for the GLM response"
+    high_response: float = Field(0.5, ge=0, le=1, description="a frame 'responds' if its peak score >= this")
+    history_fail_ratio: float = Field(
+        0.6, ge=0, le=1, description="re-learn from the static snapshot above this"
+    )
+    target_cells: float = Field(
+        4.0, gt=0, description="GLM works on features resampled so the query target spans this many cells"
+    )
+    scales: tuple[PositiveFloat, ...] = Field(
+        (0.75, 1.0, 1.33), min_length=1,
+        description="scale pyramid of the frame features for the GLM response"
     )
     max_factor: float = Field(
-        2.0, description="largest feature resampling factor (caps the cost for small targets)"
+        2.0, gt=0, description="largest feature resampling factor (caps the cost for small targets)"
     )
     sample_cells: int = Field(
         60,
+        ge=1,
         description="side (canonical cells) of a GLM snapshot window around the target (15 target sides, "
         "cut to the frame): the hinge term learns from the whole frame's background",
     )
     centre_weight: float = Field(
-        3.0, description="sw_G inside the target box scaled by snapshot_scale (1 elsewhere)"
+        3.0, gt=0, description="sw_G inside the target box scaled by snapshot_scale (1 elsewhere)"
     )
     response_floor: float = Field(
-        0.0, description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1) (0.4 was "
+        0.0, ge=0, lt=1,
+        description="calibrated GLM map = clip((h / h_query - floor) / (1 - floor), 0, 1) (0.4 was "
         "tuned for fhog; on MobileNetV2 features any floor left target frames without a box: dev hits 45 % "
         "at 0, 43 % at 0.2, 38 % at 0.4)"
     )
     rescan_floor: float = Field(
-        0.0, description="a query whose scan finds no box in any frame is scanned once more with this "
+        0.0, ge=0, lt=1,
+        description="a query whose scan finds no box in any frame is scanned once more with this "
         "response floor (>= response_floor = off)"
     )
 
@@ -155,12 +205,14 @@ class FusionConfig(_Section):
     mode: Literal["product", "sum"] = Field(
         "product", description="weight-free fusion: p = a * kappa(j) ('product') or (1-w) a + w kappa(j)"
     )
-    glm_weight: float = Field(0.5, description="w of the 'sum' weight-free fusion")
+    glm_weight: float = Field(0.5, ge=0, le=1, description="w of the 'sum' weight-free fusion")
     mask_threshold: float = Field(
-        0.5, description="mask = p > min(mask_threshold, relative_threshold x the candidate's peak p)"
+        0.5, ge=0, le=1,
+        description="mask = p > min(mask_threshold, relative_threshold x the candidate's peak p)"
     )
     relative_threshold: float = Field(
-        0.5, description="mask threshold relative to the candidate's peak p (0 = fixed threshold only)"
+        0.5, ge=0, le=1,
+        description="mask threshold relative to the candidate's peak p (0 = fixed threshold only)"
     )
     merge_glm_box: bool = Field(
         False, description="the box also takes every mask component overlapping the GLM's target box"
@@ -170,17 +222,20 @@ class FusionConfig(_Section):
         "maxima of p; the ranking score (`score`) picks one (1 = the strongest only)"
     )
     candidate_nms: int = Field(5, ge=1, description="local-maximum window (cells) of the candidates")
-    min_peak: float = Field(0.1, description="below this max p a frame has no mask and no box")
+    min_peak: float = Field(0.1, ge=0, le=1, description="below this max p a frame has no mask and no box")
     small_box_cells: float = Field(
         0.0,
+        ge=0,
         description="target side (cells) below which the box = query box / GLM scale (0 = off)",
     )
     window_factor: float = Field(
-        0.0, description="mask kept inside this x the expected target size (query / GLM scale) around the "
+        0.0, ge=0,
+        description="mask kept inside this x the expected target size (query / GLM scale) around the "
         "peak of p (0 = off)"
     )
     spread_factor: float = Field(
-        0.0, description="s_conf x min(1, factor x expected area / thresholded area): a map answering far "
+        0.0, ge=0,
+        description="s_conf x min(1, factor x expected area / thresholded area): a map answering far "
         "beyond the expected size scores low (0 = off)"
     )
     score: Literal["geometric", "verify", "s_conf"] = Field(
@@ -194,11 +249,16 @@ class FusionConfig(_Section):
         "visual crop's backbone features matched over the whole frame (cosine, multi-scale, the settings "
         "of `template`), the curve `postprocess.rule=presence` reads; 'none' = not computed"
     )
-    verify_scales: tuple[float, ...] = Field(
-        (0.8, 1.0, 1.25), description="template sizes tried by the check, relative to the detection's size"
+    verify_scales: tuple[PositiveFloat, ...] = Field(
+        (0.8, 1.0, 1.25), min_length=1,
+        description="template sizes tried by the check, relative to the detection's size"
     )
-    verify_search: float = Field(0.5, description="check searches the box grown by this x its size per side")
-    lam: float = Field(0.6, description="lambda of P_lambda: the mean mask probability above it (s_conf)")
+    verify_search: float = Field(
+        0.5, ge=0, description="check searches the box grown by this x its size per side"
+    )
+    lam: float = Field(
+        0.6, ge=0, lt=1, description="lambda of P_lambda: the mean mask probability above it (s_conf)"
+    )
     checkpoint: str | None = Field(
         None,
         description="trained EAGLE weights (P, W, GLM labels, regularisations, kappa, decoder) written by "
@@ -208,9 +268,11 @@ class FusionConfig(_Section):
 
 
 class ScheduleConfig(_Section):
-    dense_frames: int = Field(100, description="update every processed frame for the first N")
-    sparse_every: int = Field(25, description="then update every N frames")
-    revert_conf: float = Field(0.4, description="halt updates and revert below this global s_conf")
+    dense_frames: int = Field(100, ge=0, description="update every processed frame for the first N")
+    sparse_every: int = Field(25, ge=1, description="then update every N frames")
+    revert_conf: float = Field(
+        0.4, ge=0, le=1, description="halt updates and revert below this global s_conf"
+    )
     scan: Literal["backward", "forward"] = "backward"
     center_features: bool = Field(
         False, description="subtract the query frame's per-channel feature mean from every frame's features"
@@ -218,8 +280,10 @@ class ScheduleConfig(_Section):
     standardize_features: bool = Field(
         False, description="and divide by the query frame's per-channel std (needs center_features)"
     )
-    revert_window: int = Field(10, description="global s_conf = mean s_conf of the last N processed frames")
-    batch_frames: int = Field(8, description="frames per backbone batch")
+    revert_window: int = Field(
+        10, ge=1, description="global s_conf = mean s_conf of the last N processed frames"
+    )
+    batch_frames: int = Field(8, ge=1, description="frames per backbone batch")
 
 
 class PostprocessConfig(_Section):
@@ -281,8 +345,8 @@ class TemplateConfig(_Section):
         8, ge=1, description="features=backbone: frame and template features are resampled so that the "
         "template's longer side spans at most this many cells (bounds the correlation cost)"
     )
-    scales: tuple[float, ...] = Field(
-        (0.5, 0.71, 1.0, 1.41, 2.0), description="template scales relative to the crop box size"
+    scales: tuple[PositiveFloat, ...] = Field(
+        (0.5, 0.71, 1.0, 1.41, 2.0), min_length=1, description="template scales relative to the crop box size"
     )
     work_size: int = Field(
         224, ge=16, description="frames are matched at this side (448 frames are downscaled)"
@@ -290,7 +354,8 @@ class TemplateConfig(_Section):
     min_side: int = Field(6, ge=1, description="skip scales whose template side drops below this (pixels)")
     color: bool = Field(True, description="match RGB (True) or grey (False)")
     score_floor: float = Field(
-        0.0, description="score = clip((ncc - floor) / (1 - floor), 0, 1); 0 measured best on synth"
+        0.0, ge=-1, lt=1,
+        description="score = clip((ncc - floor) / (1 - floor), 0, 1); 0 measured best on synth"
     )
 
 
@@ -312,43 +377,48 @@ class ColmapConfig(_Section):
     """Structure from motion (`--geometry colmap`, vq3d/colmap.py); `max_frames`, `track_frames` and
     `context_frames` also pick VGGT's frames."""
 
-    max_frames: int = Field(70, description="frames per clip given to SfM")
-    track_frames: int = Field(12, description="response-track frames per query kept for SfM")
-    context_frames: int = Field(4, description="extra frames before the first track frame")
-    max_runtime_s: float = Field(180.0, description="time bound of incremental mapping per clip")
-    max_features: int = Field(4096, description="SIFT features per image")
+    max_frames: int = Field(70, ge=2, description="frames per clip given to SfM")
+    track_frames: int = Field(12, ge=1, description="response-track frames per query kept for SfM")
+    context_frames: int = Field(4, ge=0, description="extra frames before the first track frame")
+    max_runtime_s: float = Field(180.0, gt=0, description="time bound of incremental mapping per clip")
+    max_features: int = Field(4096, ge=1, description="SIFT features per image")
     matching: Literal["exhaustive", "sequential"] = Field(
         "exhaustive", description="pairs to match: all (finds revisits; fine for <= ~60 frames) or the next N"
     )
-    overlap: int = Field(10, description="sequential matching: pair each frame with the next N")
-    init_min_inliers: int = Field(30, description="inliers of the initial image pair")
-    init_min_tri_angle: float = Field(2.0, description="triangulation angle of the initial pair (deg)")
-    abs_pose_min_inliers: int = Field(12, description="2D-3D inliers to register a frame")
-    min_matches: int = Field(15, description="verified matches for an image pair to be used")
+    overlap: int = Field(10, ge=1, description="sequential matching: pair each frame with the next N")
+    init_min_inliers: int = Field(30, ge=1, description="inliers of the initial image pair")
+    init_min_tri_angle: float = Field(
+        2.0, ge=0, lt=180, description="triangulation angle of the initial pair (deg)"
+    )
+    abs_pose_min_inliers: int = Field(12, ge=3, description="2D-3D inliers to register a frame")
+    min_matches: int = Field(15, ge=1, description="verified matches for an image pair to be used")
     retriangulate: bool = Field(
         True, description="re-triangulate the SfM tracks with the known poses (where frames have them) for "
         "metric sparse depth; the SfM poses are still what the lifting uses"
     )
     two_view_tracks: bool = Field(True, description="keep 3D points seen in only two frames")
-    threads: int = Field(1, description="threads for SfM; 1 makes pycolmap's result reproducible")
-    image_side: int = Field(0, description="longer side of the SfM images (0 = original size)")
-    min_support: int = Field(3, description="fewest reconstructed 3D points for a sparse depth")
+    threads: int = Field(
+        1, ge=-1, description="threads for SfM (-1: all cores); 1 makes pycolmap's result reproducible"
+    )
+    image_side: int = Field(0, ge=0, description="longer side of the SfM images (0 = original size)")
+    min_support: int = Field(3, ge=1, description="fewest reconstructed 3D points for a sparse depth")
     known_intrinsics: bool = Field(
         True, description="use the geometry sidecar K (fixed) when present, else let COLMAP refine a guess"
     )
 
 
 class VQ3DConfig(_Section):
-    zeta: float = Field(1.0, description="g_conf = exp(-zeta * tau)")
-    min_views: int = Field(3, description="aggregate at least this many views when available")
+    zeta: float = Field(1.0, ge=0, description="g_conf = exp(-zeta * tau)")
+    min_views: int = Field(3, ge=1, description="aggregate at least this many views when available")
     weighting: Literal["fw", "last", "p_av", "p_lambda", "p_max", "s_conf", "egoloc", "uniform"] = Field(
         "fw", description="view weights: fw = s_conf * g_conf (paper); others are ablations"
     )
-    s_conf_coeffs: tuple[float, float, float] = Field(
+    s_conf_coeffs: tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat] = Field(
         (1 / 3, 1 / 3, 1 / 3), description="(phi, psi, mu): s_conf = phi P_av + psi P_lambda + mu P_max"
     )
     min_s_conf: float = Field(
-        0.6, description="views below this s_conf are left out of the aggregation (paper: 0.6), unless that "
+        0.6, ge=0, le=1,
+        description="views below this s_conf are left out of the aggregation (paper: 0.6), unless that "
         "leaves fewer than min_views; 0 = keep all"
     )
     depth_mode: Literal["point", "patch", "box", "cluster"] = Field(
@@ -356,17 +426,22 @@ class VQ3DConfig(_Section):
         "box, median in the whole box (EgoLoc / Ego4D baseline), or median of the densest depth window in "
         "the box (window = the object's angular size x depth; robust to background and occluders)"
     )
-    patch_fraction: float = Field(0.3, description="central patch side / box side for depth_mode=patch")
+    patch_fraction: float = Field(
+        0.3, gt=0, le=1, description="central patch side / box side for depth_mode=patch"
+    )
     center_offset: float = Field(
-        0.25, description="push the lifted visible-surface point back along the ray by this fraction of the "
+        0.25, ge=0,
+        description="push the lifted visible-surface point back along the ray by this fraction of the "
         "object's metric size seen in the box (mean of box width and height at the lifted depth); 0 = off"
     )
     outlier_radius: float = Field(
-        0.3, description="drop views farther than this (m) from the weighted median of the views before "
+        0.3, ge=0,
+        description="drop views farther than this (m) from the weighted median of the views before "
         "averaging (wrong-object frames in a response track); 0 = off (the paper's plain weighted mean)"
     )
     ray_weight: float = Field(
-        1.0, description="trust of a view along its viewing ray relative to across it (mu in (0, 1]); "
+        1.0, gt=0, le=1,
+        description="trust of a view along its viewing ray relative to across it (mu in (0, 1]); "
         "1 = the paper's isotropic weighted mean; < 1 = anisotropic mean that lets views from other "
         "directions fix the depth (X = (sum w M)^-1 sum w M X_i, M = I - (1 - mu) r r^T)"
     )
@@ -375,47 +450,65 @@ class VQ3DConfig(_Section):
         "(umeyama least squares, ransac, pycolmap LO-RANSAC) or whole poses (poses: rotations + centres, "
         "robust); auto = none for given, poses otherwise"
     )
-    align_angle_threshold_deg: float = Field(5.0, description="rotation inlier threshold of align=poses")
-    align_threshold: float = Field(0.15, description="RANSAC inlier residual (benchmark units, metres)")
-    align_iterations: int = Field(1000, description="RANSAC iterations")
-    align_min_pairs: int = Field(5, description="fewest camera-centre pairs accepted for an alignment")
+    align_angle_threshold_deg: float = Field(
+        5.0, gt=0, le=180, description="rotation inlier threshold of align=poses"
+    )
+    align_threshold: float = Field(0.15, gt=0, description="RANSAC inlier residual (benchmark units, metres)")
+    align_iterations: int = Field(1000, ge=1, description="RANSAC iterations")
+    align_min_pairs: int = Field(5, ge=3, description="fewest camera-centre pairs accepted for an alignment")
     colmap: ColmapConfig = ColmapConfig()
-    vggt_image_size: int = Field(518, description="VGGT input width (multiple of 14)")
-    vggt_max_frames: int = Field(48, description="frames per clip given to VGGT in one pass")
-    ply_stride: int = Field(8, description="pixel stride when back-projecting depth maps for .ply/plots")
+    vggt_image_size: int = Field(518, ge=14, multiple_of=14, description="VGGT input width (multiple of 14)")
+    vggt_max_frames: int = Field(48, ge=1, description="frames per clip given to VGGT in one pass")
+    ply_stride: int = Field(
+        8, ge=1, description="pixel stride when back-projecting depth maps for .ply/plots"
+    )
 
 
 class SynthDifficulty(_Section):
     """One difficulty preset of `eagle synth`."""
 
-    object_scale: float = Field(1.0, description="multiplies every object's size")
-    distractors_per_target: int = Field(2, description="look-alikes (same shape) per target")
-    distractor_similarity: float = Field(0.5, description="probability a look-alike keeps colours / pattern")
-    occluders_per_target: int = Field(1, description="tall clutter placed next to each target")
-    clutter_objects: int = 5
-    blur_scale: float = Field(1.0, description="motion-blur length multiplier")
-    jitter_scale: float = Field(1.0, description="head-jitter amplitude multiplier")
-    fast_turn_prob: float = Field(0.3, description="fraction of gaze changes made as fast turns")
-    exposure_sigma: float = 0.05
-    noise_sigma: float = 2.5
+    object_scale: float = Field(1.0, gt=0, description="multiplies every object's size")
+    distractors_per_target: int = Field(2, ge=0, description="look-alikes (same shape) per target")
+    distractor_similarity: float = Field(
+        0.5, ge=0, le=1, description="probability a look-alike keeps colours / pattern"
+    )
+    occluders_per_target: int = Field(1, ge=0, description="tall clutter placed next to each target")
+    clutter_objects: int = Field(5, ge=0, description="other objects in the room")
+    blur_scale: float = Field(1.0, ge=0, description="motion-blur length multiplier")
+    jitter_scale: float = Field(1.0, ge=0, description="head-jitter amplitude multiplier")
+    fast_turn_prob: float = Field(0.3, ge=0, le=1, description="fraction of gaze changes made as fast turns")
+    exposure_sigma: float = Field(0.05, ge=0, description="per-frame exposure noise (relative)")
+    noise_sigma: float = Field(2.5, ge=0, description="sensor noise (8-bit levels)")
 
 
 class SynthConfig(_Section):
-    hfov_deg: float = Field(80.0, description="horizontal field of view of the synthetic camera")
-    fps: float = Field(5.0, description="clip frame rate (the VQ2D clip rate)")
-    min_visible_fraction: float = Field(
-        0.3, description="a frame counts as 'object present' if visible / unoccluded area >= this"
+    hfov_deg: float = Field(
+        80.0, gt=0, lt=180, description="horizontal field of view of the synthetic camera"
     )
-    min_visible_px: int = Field(60, description="and at least this many visible pixels at 960x540 (scaled)")
-    min_track: int = Field(3, description="shortest response track (frames)")
-    max_gap: int = Field(40, description="most frames between the end of the response track and query_frame")
-    crop_min_fraction: float = Field(0.6, description="visual crops show at least this part of the object")
-    annotator_pos_sigma: float = Field(0.015, description="3D annotator noise on the box centre (m)")
-    annotator_dim_sigma: float = Field(0.03, description="relative 3D annotator noise on box dimensions")
-    annotator_yaw_sigma_deg: float = 2.0
-    crf: int = Field(23, description="libx264 constant rate factor")
+    fps: float = Field(5.0, gt=0, description="clip frame rate (the VQ2D clip rate)")
+    min_visible_fraction: float = Field(
+        0.3, ge=0, le=1, description="a frame counts as 'object present' if visible / unoccluded area >= this"
+    )
+    min_visible_px: int = Field(
+        60, ge=0, description="and at least this many visible pixels at 960x540 (scaled)"
+    )
+    min_track: int = Field(3, ge=1, description="shortest response track (frames)")
+    max_gap: int = Field(
+        40, ge=1, description="most frames between the end of the response track and query_frame"
+    )
+    crop_min_fraction: float = Field(
+        0.6, gt=0, le=1, description="visual crops show at least this part of the object"
+    )
+    annotator_pos_sigma: float = Field(0.015, ge=0, description="3D annotator noise on the box centre (m)")
+    annotator_dim_sigma: float = Field(
+        0.03, ge=0, description="relative 3D annotator noise on box dimensions"
+    )
+    annotator_yaw_sigma_deg: float = Field(2.0, ge=0, description="3D annotator noise on the box yaw (deg)")
+    crf: int = Field(23, ge=0, le=51, description="libx264 constant rate factor")
     preset: str = "veryfast"
-    depth_zip_level: int = Field(1, description="zlib level of the depth array in the geometry sidecar")
+    depth_zip_level: int = Field(
+        1, ge=0, le=9, description="zlib level of the depth array in the geometry sidecar"
+    )
     easy: SynthDifficulty = SynthDifficulty(
         object_scale=2.0, distractors_per_target=1, distractor_similarity=0.2, occluders_per_target=0,
         clutter_objects=3, blur_scale=0.5, jitter_scale=0.6, fast_turn_prob=0.15, exposure_sigma=0.03,
@@ -440,7 +533,7 @@ class TrainConfig(_Section):
         "i*B .. i*B+B-1; B = 1: one episode a step, episode i)"
     )
     lr: float = Field(2.5e-3, gt=0, description="peak learning rate")
-    weight_decay: float = 0.05
+    weight_decay: float = Field(0.05, ge=0, description="AdamW weight decay")
     warmup_fraction: float = Field(0.1, ge=0, le=1, description="linear warm-up over this part of the run")
     frames_per_episode: int = Field(
         4, ge=2, description="N frames per episode, the first initialises both banks"
@@ -452,8 +545,10 @@ class TrainConfig(_Section):
     real_fraction: float = Field(
         0.5, ge=0, le=1, description="share of episodes from the real (DAVIS) sequences"
     )
-    rho: float = Field(1.0, description="L = L_seg + rho L_tck")
-    hinge_threshold: float = Field(0.05, description="L_tck: label values below this are background (hinge)")
+    rho: float = Field(1.0, ge=0, description="L = L_seg + rho L_tck")
+    hinge_threshold: float = Field(
+        0.05, ge=0, le=1, description="L_tck: label values below this are background (hinge)"
+    )
     grad_clip: float = Field(1.0, gt=0, description="gradient norm clip")
     seg_level: Literal["pixel", "cell"] = Field(
         "pixel", description="L_seg on the pixel grid (the cell map upsampled as inference does, against the "
@@ -476,7 +571,9 @@ class TrainConfig(_Section):
         0, ge=0, description="the feature adapter's hidden 1x1 channels with a ReLU (0: one linear 1x1 conv)"
     )
     checkpoint_every: int = Field(50, ge=1, description="write the run's checkpoint every K iterations")
-    seed: int = 0
+    seed: int = Field(
+        0, ge=0, le=SEED_MAX, description="seed of the episodes and the initial weights (0 .. 2^32 - 1)"
+    )
     n_augment: int = Field(
         1, ge=0, description="augmented query copies in training episodes (inference: amm.n_augment)"
     )
@@ -505,7 +602,7 @@ class EagleConfig(_Section):
     vq3d: VQ3DConfig = VQ3DConfig()
     synth: SynthConfig = SynthConfig()
     train: TrainConfig = TrainConfig()
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=SEED_MAX, description="seed of the query augmentations (0 .. 2^32 - 1)")
 
     @model_validator(mode="before")
     @classmethod
@@ -517,7 +614,15 @@ class EagleConfig(_Section):
         path = Path(path)
         if not path.exists():
             raise InputError(f"{path}: config file not found")
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:  # a binary file, or text in another encoding
+            raise InputError(f"{path}: expected a YAML or TOML config (UTF-8 text), found binary or "
+                             f"non-UTF-8 data ({exc.reason} at byte {exc.start})") from None
+        except OSError as exc:  # a folder, no read permission
+            raise InputError(f"{path}: cannot read the config file ({exc.strerror or exc})") from None
+        if "\x00" in text:
+            raise InputError(f"{path}: expected a YAML or TOML config, found binary data (NUL bytes)")
         try:
             if path.suffix == ".toml":
                 import tomllib
@@ -643,13 +748,54 @@ def _section_fields(loc: tuple[Any, ...]) -> list[str]:
     return list(model.model_fields)
 
 
+_BOUNDS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}
+_BOUND_ERRORS = {"greater_than_equal": "ge", "greater_than": "gt", "less_than_equal": "le", "less_than": "lt"}
+
+
+def _field_info(loc: tuple[Any, ...]) -> Any:
+    """The pydantic FieldInfo of a config key ('train', 'seed'), or None (a list item, an unknown key)."""
+    model: Any = EagleConfig
+    info = None
+    for part in loc:
+        info = model.model_fields.get(str(part)) if hasattr(model, "model_fields") else None
+        if info is None:
+            return None
+        model = info.annotation
+    return info
+
+
+def field_range(loc: tuple[Any, ...]) -> str:
+    """The range a config key accepts, from its Field(ge=, gt=, le=, lt=): ('train', 'seed') ->
+    '>= 0 and <= 4294967295' ('' for a key without bounds)."""
+    info = _field_info(loc)
+    bounds = [f"{_BOUNDS[name]} {getattr(m, name)}" for m in (info.metadata if info else [])
+              for name in _BOUNDS if getattr(m, name, None) is not None]
+    return " and ".join(bounds)
+
+
+def _key(loc: tuple[Any, ...]) -> str:
+    """('glm', 'scales', 0) -> 'glm.scales[0]'."""
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc).lstrip(".")
+
+
 def _problems(exc: ValidationError, source: str) -> list[Problem]:
-    """One problem per bad key: its dotted path, what was expected (pydantic's rule), what was found."""
+    """One problem per bad key: its dotted path, what was expected (pydantic's rule, or the key's whole
+    range), what was found."""
     out = []
     for e in exc.errors():
         loc = tuple(e["loc"])
-        key = ".".join(str(p) for p in loc)
-        if e["type"] == "extra_forbidden":
+        key = _key(loc)
+        if e["type"] in _BOUND_ERRORS:
+            name = _BOUND_ERRORS[e["type"]]
+            bound = field_range(loc) or f"{_BOUNDS[name]} {(e.get('ctx') or {}).get(name)}"
+            info = _field_info(loc)
+            kind = "an integer" if info is not None and info.annotation is int else "a number"
+            out.append(Problem(source, key, f"{kind} {bound}", _describe(e.get("input"))))
+        elif e["type"] == "too_short":
+            n = (e.get("ctx") or {}).get("min_length", 1)
+            expected = "a non-empty list" if n == 1 else f"a list of at least {n} values"
+            out.append(Problem(source, key, expected, _describe(e.get("input"))))
+        elif e["type"] == "extra_forbidden":
             fields = _section_fields(loc[:-1])
             where = ".".join(str(p) for p in loc[:-1]) or "the top level"
             expected = f"a key of {where} ({', '.join(fields)})" if fields else "a known config key"

@@ -42,5 +42,20 @@ class InputError(EagleError):
     """Bad input file or argument."""
 
 
+class OutputError(InputError, OSError):
+    """An output file could not be written (a full disk, a folder gone or made read-only during the run).
+
+    The CLI prints it as one `error:` line (an EagleError); it is also an OSError with the original errno,
+    strerror and filename, so code that already handles OSError from a write (a failed clip in preprocess,
+    a shard merge) keeps doing so."""
+
+    @classmethod
+    def from_os_error(cls, target: object, exc: OSError, what: str = "cannot write") -> OutputError:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        err = cls(f"{target}: {what} ({reason})")
+        err.errno, err.strerror, err.filename = exc.errno, exc.strerror, str(target)
+        return err
+
+
 class DependencyError(EagleError):
     """An optional dependency or weight file is missing."""

@@ -12,7 +12,7 @@ import os
 import signal
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
@@ -112,6 +112,81 @@ def check_input_file(option: str, path: Path | None) -> list[Problem]:
         return []
     found = "a folder" if Path(path).is_dir() else "nothing"
     return [Problem(OPTIONS, option, "an existing file", f"{found} at {path}")]
+
+
+PathArg = str | os.PathLike[str] | None
+Named = Iterable[tuple[str, PathArg]]
+
+
+def same_path(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """`a` and `b` name the same file or folder: equal once made absolute with symlinks and '..' resolved,
+    or (both existing) the same inode, e.g. a hard link or another spelling on a case-insensitive disk."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):  # one of them does not exist (yet), or an embedded NUL
+        return False
+
+
+def _named(pairs: Named | Mapping[str, PathArg]) -> list[tuple[str, Path]]:
+    items = pairs.items() if isinstance(pairs, Mapping) else pairs
+    return [(name, Path(p)) for name, p in items if p is not None]
+
+
+def check_outputs_vs_inputs(
+    outputs: Named | Mapping[str, PathArg],
+    inputs: Named | Mapping[str, PathArg] = (),
+    *,
+    overwrite: bool | None = False,
+    kind: str = "file",
+) -> list[Problem]:
+    """The output half of a command's one checking pass, run before any work; nothing is created.
+
+    `outputs`: (option, path) pairs the command will write; `inputs`: (option, path) pairs it reads (files
+    or folders). Either may be a dict; a None path (an output not asked for, an optional input) is
+    skipped, and an option may appear more than once (e.g. the files a command writes into one folder,
+    each named after the folder's option). Every output is checked for:
+
+    - `check_output(option, path, kind)`: 'file' is not an existing folder, 'folder' not an existing file,
+      and the nearest existing parent is a folder in which a file can really be created;
+    - an existing output is refused unless `overwrite` is true ("an existing file is never replaced
+      without --overwrite"); `overwrite=None` skips this, for outputs the command reuses on its own terms
+      (a resumable run folder, a cache);
+    - an output that is the same file as an input (`same_path`: symlinks, '..', hard links) is always
+      refused, even with `overwrite`: `eagle compare a.json b.json --gt gt.json --json gt.json` must not
+      destroy gt.json; with kind='folder', an input that is the folder itself is refused;
+    - two outputs that are the same file (`--json x --per-query x`) are refused.
+
+    Returns the problems (Problem("command line", option, expected, found)), to add to the command's
+    other option problems and raise together with `raise_problems`. Write the outputs atomically
+    (eagle_cli.utils.io.atomic_write_*), which turns a full disk into one `error:` line as well.
+    """
+    problems: list[Problem] = []
+    ins = _named(inputs)
+    seen: list[tuple[str, Path]] = []
+    for option, path in _named(outputs):
+        bad = check_output(option, path, kind)
+        if not bad:
+            for in_option, in_path in ins:
+                if same_path(path, in_path):
+                    bad.append(Problem(OPTIONS, option, f"a path other than the input {in_option} (an "
+                                       "input is never replaced, even with --overwrite)",
+                                       f"{path}, which {in_option} reads"))
+                    break
+        if not bad:
+            for out_option, out_path in seen:
+                if same_path(path, out_path):
+                    bad.append(Problem(OPTIONS, option, f"a path other than {out_option}'s",
+                                       f"{path}, which {out_option} writes too"))
+                    break
+        if not bad and overwrite is False and path.exists():
+            what = "folder" if path.is_dir() else "file"
+            bad.append(Problem(OPTIONS, option, f"a {kind} path that does not exist yet (or --overwrite "
+                               "to replace it)", f"an existing {what} {path}"))
+        problems += bad
+        seen.append((option, path))
+    return problems
 
 
 @contextmanager

@@ -24,6 +24,34 @@ def _warn(warnings: list[str]) -> None:
         print(f"warning: {w}", file=sys.stderr)
 
 
+MATCHES = ("position", "uid")
+TIES = ("legacy", "stable")
+
+
+def check_first(
+    *,
+    inputs: dict[str, PathLike | None],
+    outputs: dict[str, PathLike | None],
+    overwrite: bool = False,
+    match: str | None = None,
+    ties: str | None = None,
+) -> None:
+    """The checking pass of `eagle evaluate` / `eagle compare`, before any file is read: --match and
+    --ties, and every output path (eagle_cli.inputs.check_outputs_vs_inputs: writable, not an existing file
+    unless overwrite, never one of the inputs), all reported in one InputError. Nothing to write and valid
+    options: returns without importing anything (the scorer's start-up)."""
+    bad = [(opt, allowed, v) for opt, allowed, v in (("--match", MATCHES, match), ("--ties", TIES, ties))
+           if v is not None and v not in allowed]
+    if not bad and all(p is None for p in outputs.values()):
+        return
+    from eagle_cli import inputs as checks
+    from eagle_cli.errors import Problem
+
+    problems = [Problem(checks.OPTIONS, opt, " or ".join(allowed), repr(v)) for opt, allowed, v in bad]
+    problems += checks.check_outputs_vs_inputs(outputs, inputs, overwrite=overwrite)
+    checks.raise_problems(problems)
+
+
 def evaluate_vq2d_files(
     gt: PathLike,
     pred: PathLike,
@@ -39,6 +67,7 @@ def evaluate_vq2d_files(
     light: bool = False,
     metrics_only: bool = False,
     keep: list[Any] | None = None,
+    overwrite: bool = False,
 ) -> Any:
     """Score the files (eval.vq2d.evaluate_vq2d). light: the report's Query records may come without their
     GT / prediction dicts (qr.gt and qr.pred None), which lets well-formed files take the fast path
@@ -46,7 +75,10 @@ def evaluate_vq2d_files(
     light, no bootstrap, no per_query): the caller reads only the report's metrics and warnings, which lets
     well-formed files take the numpy-free path (eval.vq2d_pure: same metrics, bit for bit; per_query None).
     keep: a list that receives the parsed files instead of freeing them here (for a process about to end
-    anyway)."""
+    anyway). json_out / per_query are checked before anything is read (`check_first`): an existing file is
+    replaced only with overwrite, an input never."""
+    check_first(inputs={"--gt": gt, "--pred": pred}, outputs={"--json": json_out, "--per-query": per_query},
+                overwrite=overwrite, match=match, ties=ties)
     report = None
     if light and match == "position" and ties in ("legacy", "stable"):
         from eval import vq2d_decode
@@ -108,7 +140,10 @@ def evaluate_vq3d_file(
     bootstrap: int = 0,
     seed: int = 0,
     show: bool = True,
+    overwrite: bool = False,
 ) -> Any:
+    check_first(inputs={"--results": results}, outputs={"--json": json_out, "--per-query": per_query},
+                overwrite=overwrite)
     from eval.vq3d import METRIC_KEYS, evaluate_vq3d
 
     obj = read_json_fast(results)
@@ -186,8 +221,13 @@ def compare_vq2d_files(
     allow_missing: bool = False,
     ties: str = "legacy",
     show: bool = True,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
-    """Score A and B against GT and compare them per query (eval.stats.compare_vq2d)."""
+    """Score A and B against GT and compare them per query (eval.stats.compare_vq2d). json_out is checked
+    before anything is read (`check_first`): an existing file is replaced only with overwrite, never GT, A
+    or B."""
+    check_first(inputs={"--gt": gt, "A": a, "B": b}, outputs={"--json": json_out}, overwrite=overwrite,
+                match=match, ties=ties)
     from eval.stats import compare_vq2d
 
     kw: dict[str, Any] = {"match": match, "allow_missing": allow_missing, "ties": ties, "show": False,

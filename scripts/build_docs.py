@@ -8,7 +8,8 @@ Sources are plain Markdown with placeholders, filled here:
 - `{{ accuracy_tables }}`: the accuracy report's tables (scripts/accuracy_tables.py);
 - `{{ training_tables }}`: trained against weight-free EAGLE on every set that ran both (the same script);
 - `{{ regression_block }}`: the CI metric gate's sentence (scripts/regression_update.py);
-- `{{ cli_reference }}`: the reference of every command, from the Typer app's own help.
+- `{{ cli_reference }}`: the reference of every command, from the Typer app's own help;
+- `{{ config_reference }}`: every config key with its default, range and meaning (eagle_cli/config.py).
 
 docs/src/README.md -> README.md (links to `X.md` and `images/` are rewritten to `docs/...`);
 docs/src/X.md -> docs/X.md. `--check` writes nothing and exits 1 when a file is stale (tests run it).
@@ -93,6 +94,10 @@ def fill(token: str, where: str) -> str:
         from cli_reference import cli_reference
 
         return cli_reference()
+    if token == "config_reference":
+        from config_reference import config_reference
+
+        return config_reference()
     parts = token.split(":")
     try:
         if parts[0] == "regression" and len(parts) == 3:

@@ -25,7 +25,7 @@ $EAGLE predict vq2d --annotations "$DATA/vq_val.json" --cache "$CACHE" --out "$O
 
 echo "== eagle evaluate vq2d"
 $EAGLE evaluate vq2d --gt "$DATA/vq_val.json" --pred "$OUT/pred_vq2d.json" --json "$OUT/metrics_vq2d.json" \
-    --per-query "$OUT/per_query_vq2d.csv"
+    --per-query "$OUT/per_query_vq2d.csv" --overwrite
 
 echo "== eagle plot vq2d (score curves + track overlays)"
 $EAGLE plot vq2d --annotations "$DATA/vq_val.json" --pred "$OUT/pred_vq2d.json" --cache "$CACHE" --out "$OUT/plots"
@@ -37,6 +37,6 @@ $EAGLE predict vq3d --annotations "$DATA/vq3d_val.json" \
     --geometry given --geometry-dir "$DATA/geometry" --out "$OUT/results_vq3d.json" --plots "$OUT/plots" --overwrite
 
 echo "== eagle evaluate vq3d"
-$EAGLE evaluate vq3d --results "$OUT/results_vq3d.json" --json "$OUT/metrics_vq3d.json"
+$EAGLE evaluate vq3d --results "$OUT/results_vq3d.json" --json "$OUT/metrics_vq3d.json" --overwrite
 
 echo "demo outputs in $OUT"

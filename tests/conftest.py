@@ -7,6 +7,8 @@ import pytest
 import torch
 from hypothesis import settings
 
+from tests.shared_data import missing_message, shared_dir
+
 # CI runs the property tests with a fixed example sequence, so a red run is reproducible;
 # locally hypothesis explores new examples each run.
 settings.register_profile("ci", derandomize=True, print_blob=True)
@@ -20,14 +22,11 @@ REPO = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
 
 
-def shared_dir() -> Path:
-    env = os.environ.get("EAGLE_SHARED")
-    return Path(env) if env else REPO.parent / "shared"
-
-
 @pytest.fixture(scope="session")
 def shared() -> Path:
-    p = shared_dir()
-    if not (p / "data" / "real").is_dir():
-        pytest.fail(f"shared data not found at {p} (set EAGLE_SHARED)")
-    return p
+    """The shared data folder with data/real (tests/shared_data.py); a test that needs it fails, never
+    skips, without it, saying what is missing and where it goes."""
+    msg = missing_message()
+    if msg is not None:
+        pytest.fail(msg, pytrace=False)
+    return shared_dir()

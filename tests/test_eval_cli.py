@@ -95,7 +95,7 @@ def test_evaluate_vq2d_bootstrap(tmp_path, capsys):
     ]
     assert run_cli(args) == 0
     a = json.loads(out.read_text())
-    assert run_cli(args) == 0
+    assert run_cli([*args, "--overwrite"]) == 0  # an existing --json is replaced only with --overwrite
     assert json.loads(out.read_text()) == a  # seeded
     assert list(a)[:7] == VQ2D_KEYS and a["bootstrap"]["n"] == 50
     for k in VQ2D_KEYS[:-1]:

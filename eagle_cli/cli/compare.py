@@ -18,13 +18,14 @@ def compare_cmd(
     match: str = typer.Option("position", "--match", help="position (official) or uid."),
     allow_missing: bool = typer.Option(False, "--allow-missing", help="Missing predictions = empty tracks."),
     ties: str = typer.Option("legacy", "--ties", help="legacy (official) or stable tie order."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing --json file."),
 ) -> None:
     """B - A per metric: paired bootstrap CI, sign-test and Wilcoxon p over queries, the queries
     that changed most both ways."""
     from eval.run import compare_vq2d_files
 
     compare_vq2d_files(gt, a, b, json_out=json_out, n_boot=bootstrap, seed=seed, top=top, match=match,
-                       allow_missing=allow_missing, ties=ties)
+                       allow_missing=allow_missing, ties=ties, overwrite=overwrite)
 
 
 def register(app: typer.Typer) -> None:

@@ -24,11 +24,20 @@ def show_cmd(
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="config override, e.g. amm.enabled=false")
     ] = None,
+    schema: Annotated[
+        bool, typer.Option("--schema", help="print the JSON Schema instead: every key's type, default, "
+                           "range (minimum, maximum, minItems) and meaning")
+    ] = False,
 ) -> None:
     """Print the config a run with these --config / --set options would use, as YAML (what --config reads)."""
     from eagle_cli import inputs
     from eagle_cli.config import EagleConfig
 
     inputs.raise_problems(inputs.check_input_file("--config", config))
+    if schema:
+        import json
+
+        typer.echo(json.dumps(EagleConfig.model_json_schema(), indent=2))
+        return
     cfg = (EagleConfig.from_file(config) if config else EagleConfig()).with_overrides(list(set_ or []))
     typer.echo(cfg.to_yaml(), nl=False)

@@ -27,6 +27,7 @@ def evaluate_vq2d_cmd(
     ties: str = typer.Option("legacy", "--ties", help="legacy (official numpy<=1.23 tie order) or stable."),
     bootstrap: int = typer.Option(0, "--bootstrap", min=0, help="Resamples for 95% confidence intervals."),
     seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace existing --json / --per-query files."),
 ) -> None:
     """Score a VQ2D challenge prediction file (tAP, tAP_25, stAP, stAP_25, recovery, success)."""
     from eval.run import evaluate_vq2d_files
@@ -43,6 +44,7 @@ def evaluate_vq2d_cmd(
         seed=seed,
         light=True,
         metrics_only=True,  # the command prints and writes; it reads nothing else of the report
+        overwrite=overwrite,
     )
 
 
@@ -53,11 +55,13 @@ def evaluate_vq3d_cmd(
     per_query: Path | None = typer.Option(None, "--per-query", help="Write one CSV row per query here."),
     bootstrap: int = typer.Option(0, "--bootstrap", min=0, help="Resamples for 95% confidence intervals."),
     seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace existing --json / --per-query files."),
 ) -> None:
     """Score a merged VQ3D results file (L2, angle, success, success_star, qwp)."""
     from eval.run import evaluate_vq3d_file
 
-    evaluate_vq3d_file(results, json_out=json_out, per_query=per_query, bootstrap=bootstrap, seed=seed)
+    evaluate_vq3d_file(results, json_out=json_out, per_query=per_query, bootstrap=bootstrap, seed=seed,
+                       overwrite=overwrite)
 
 
 def validate_cmd(
@@ -78,10 +82,17 @@ def validate_cmd(
 @schema_app.command("export")
 def schema_export_cmd(
     directory: Path = typer.Argument(..., help="Folder for the *.schema.json files."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace *.schema.json files already in DIR."),
 ) -> None:
     """Write the JSON Schemas of the VQ2D / VQ3D files into DIR."""
-    from data_schemas import export_schemas
+    from data_schemas import KINDS, export_schemas
+    from eagle_cli import inputs
 
+    problems = inputs.check_output("DIR", directory, "folder")
+    if not problems:  # the files it writes: none may be a folder, none replaced without --overwrite
+        files = [("DIR", Path(directory) / f"{kind}.schema.json") for kind in KINDS]
+        problems = inputs.check_outputs_vs_inputs(files, overwrite=overwrite)
+    inputs.raise_problems(problems)
     for p in export_schemas(directory):
         typer.echo(str(p))
 

@@ -20,6 +20,7 @@ OPTIONS: dict[str, tuple[str, Any]] = {
     "--json": ("json_out", Path),
     "--per-query": ("per_query", Path),
     "--allow-missing": ("allow_missing", None),
+    "--overwrite": ("overwrite", None),
     "--match": ("match", str),
     "--ties": ("ties", str),
     "--bootstrap": ("bootstrap", int),

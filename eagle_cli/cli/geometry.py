@@ -48,7 +48,7 @@ def ego4d_cmd(
     from eagle_cli import inputs
     from eagle_cli.errors import Problem
     from eagle_cli.utils.io import read_json
-    from eagle_cli.vq3d.ego4d_poses import write_ego4d_sidecars
+    from eagle_cli.vq3d.ego4d_poses import plan_ego4d_sidecars, write_planned_sidecars
 
     problems = (
         inputs.check_input_file("--poses-json", poses_json)
@@ -56,7 +56,13 @@ def ego4d_cmd(
         + inputs.check_input_file("--intrinsics", intrinsics)
         + inputs.check_input_file("--annotations", annotations)
         + (inputs.check_input_folder("--depth-dir", depth_dir) if depth_dir is not None else [])
-        + inputs.check_output("--out", out, "folder")
+        # --out: a folder that can be written and is none of the inputs; the sidecars in it are kept or
+        # replaced one by one (--overwrite), below
+        + inputs.check_outputs_vs_inputs(
+            {"--out": out},
+            {"--poses-json": poses_json, "--poses-root": poses_root, "--intrinsics": intrinsics,
+             "--annotations": annotations, "--depth-dir": depth_dir},
+            overwrite=None, kind="folder")
     )
     if (poses_json is None) == (poses_root is None):
         problems.append(Problem(inputs.OPTIONS, "--poses-json / --poses-root", "exactly one of them",
@@ -68,8 +74,11 @@ def ego4d_cmd(
     clip_uids = None
     if annotations is not None:
         clip_uids = vq3d_clip_uids(read_json(annotations), str(annotations))
-    s = write_ego4d_sidecars(out, poses_json=poses_json, poses_root=poses_root, intrinsics=intrinsics,
-                             clip_uids=clip_uids, depth_dir=depth_dir, overwrite=overwrite)
+    # one checking pass over every input (poses, intrinsics, depth, clip uids, targets), then the writes
+    plan = plan_ego4d_sidecars(out, poses_json=poses_json, poses_root=poses_root, intrinsics=intrinsics,
+                               clip_uids=clip_uids, depth_dir=depth_dir, overwrite=overwrite,
+                               inputs=[p for p in (poses_json, intrinsics, annotations) if p is not None])
+    s = write_planned_sidecars(plan)
     for uid in s.missing:
         typer.echo(f"warning: clip {uid} has no poses in the release (no sidecar)", err=True)
     kept = f", {len(s.skipped)} kept (exist; --overwrite replaces them)" if s.skipped else ""
@@ -77,8 +86,19 @@ def ego4d_cmd(
 
 
 def vq3d_clip_uids(data: object, source: str) -> list[str]:
-    """The clip_uids of a VQ3D annotation file, in file order."""
+    """The clip_uids of a VQ3D annotation file, in file order; each must be a plain name (it names the
+    sidecar file OUT/<clip_uid>.npz)."""
     import data_schemas
+    from eagle_cli import inputs
+    from eagle_cli.utils.names import plain_name_problems
 
     data_schemas.check(data, "vq3d_annotations", source)
-    return [c["clip_uid"] for v in data["videos"] for c in v["clips"]]  # type: ignore[index]
+    uids, problems = [], []
+    for vi, v in enumerate(data["videos"]):  # type: ignore[index]
+        for ci, c in enumerate(v["clips"]):
+            if c["clip_uid"] is None:  # a clip without a uid has no poses in the release
+                continue
+            problems += plain_name_problems(source, f"videos[{vi}].clips[{ci}].clip_uid", c["clip_uid"])
+            uids.append(c["clip_uid"])
+    inputs.raise_problems(problems, f"{source}: clip uids that cannot name a sidecar file")
+    return uids

@@ -81,6 +81,14 @@ def read_checkpoint(path: str | Path) -> dict:
     for key in ("backbone", "config", "state_dict"):
         if key not in data:
             raise InputError(f"{path}: checkpoint lacks its {key!r} entry")
+    sd = data["state_dict"]
+    if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                           for k, v in sd.items()):
+        found = type(sd).__name__ if not isinstance(sd, dict) else "a dict with entries that are not tensors"
+        raise InputError(
+            f"{path}: checkpoint entry 'state_dict': expected a dict of parameter name -> tensor, "
+            f"found {found}"
+        )
     return data
 
 

@@ -48,6 +48,8 @@ def _postprocess_config(pred: Path) -> tuple[Any, str]:
 
 def panel_queries(rows: list[dict[str, Any]], n: int) -> list[int]:
     """Query indices of the worst n then the best n by (stIoU, tIoU) (each query once, worst first)."""
+    if n <= 0:
+        return []
     order = sorted(range(len(rows)), key=lambda i: (rows[i]["stiou"], rows[i]["tiou"], i))
     if len(order) <= 2 * n:
         return order
@@ -83,28 +85,46 @@ def query_key(q: Any) -> str:
     return f"{q.clip_uid}/{q.annotation_index}_{q.qset_id}"
 
 
-def _read_record(pred: Path, q: Any) -> dict[str, Any] | None:
+def read_records(pred: Path, gt: PathLike, queries: list[Any], which: list[int]
+                 ) -> dict[int, dict[str, Any] | None]:
+    """The per-query records of the queries `which` (None: no record, or a query without a clip uid).
+    A damaged record (not JSON, wrong types, another query's) or a clip uid that is not a plain name
+    raises one InputError listing every one."""
+    from eagle_cli.report.records import clip_uid_problems, read_record
     from eagle_cli.vq2d.records import query_record_path
 
-    path = query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id)
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+    out: dict[int, dict[str, Any] | None] = {}
+    uids, problems = [], []
+    for i in which:
+        q = queries[i]
+        bad = clip_uid_problems(q, str(gt))
+        uids += bad
+        if bad or q.clip_uid is None:
+            out[i] = None
+            continue
+        out[i], bad = read_record(query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id), q)
+        problems += bad
+    if uids or problems:
+        what = [f"{len(uids)} clip uid(s) of {gt} that cannot name a folder"] if uids else []
+        if problems:
+            what.append(f"{len({p.file for p in problems})} unusable per-query record(s) of {pred}")
+        raise InputError(f"{'; '.join(what)}; nothing written", uids + problems)
+    return out
 
 
-def frame_truth_diagnoses(path: Path, pred: Path, queries: list[Any]
+def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None], queries: list[Any]
                           ) -> tuple[dict[int, Any], dict[int, Any]]:
-    """Read and check the frame truth against every scored query with a per-query record -> (query index
-    -> eval.diagnostics.QueryDiagnosis, query index -> its presence list). A bad file, a missing entry or
-    an entry shorter than the frames a record or GT track names raises one InputError listing them all."""
+    """Read and check the frame truth against every scored query with a per-query record (`records`,
+    from read_records) -> (query index -> eval.diagnostics.QueryDiagnosis, query index -> its presence
+    list). A bad file, a missing entry or an entry shorter than the frames a record or GT track names
+    raises one InputError listing them all."""
     from data_schemas.frame_truth import read_frame_truth
     from eagle_cli.vq2d.diagnose import diagnose_record, truth_problems
 
     entries = read_frame_truth(path)["queries"]
     diags, present, problems = {}, {}, []
     for i, q in enumerate(queries):
-        record = _read_record(pred, q)
+        record = records.get(i)
         if record is None or not q.gt.get("response_track"):
             continue
         entry = entries.get(query_key(q))
@@ -119,12 +139,16 @@ def frame_truth_diagnoses(path: Path, pred: Path, queries: list[Any]
 
 
 def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
-                  caches: dict[str, Any], present: Any = None) -> tuple[dict[str, str], list[str]]:
+                  caches: dict[str, Any], record: dict[str, Any] | None, present: Any = None
+                  ) -> tuple[dict[str, str], list[str]]:
     from eagle_cli.report import figures
     from eagle_cli.vq2d.records import query_record_path
 
     i, notes, images = r["query_index"], [], {}
     stem = f"q{i:05d}"
+    if q.clip_uid is None:
+        notes.append("no clip_uid in the GT: no visual crop, frames or per-query record")
+        return images, notes
     cache, why = _open_cache(cache_dir, str(q.clip_uid), caches)
     if cache is not None:
         try:
@@ -134,16 +158,15 @@ def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, c
             notes.append(str(exc))
     elif why:
         notes.append(why)
-    rec_path = query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id)
-    try:
-        record = json.loads(rec_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    if record is None:
+        rec_path = query_record_path(pred, q.clip_uid, q.annotation_index, q.qset_id)
         notes.append(f"{rec_path}: no per-query record: no score curve")
         return images, notes
     from eagle_cli.vq2d.plots import run_config, score_label
 
     crop_frame = (q.gt.get("visual_crop") or {}).get("frame_number")
-    label = score_label(run_config(pred), record.get("method", "eagle"))
+    saved = run_config(pred)
+    label = score_label(saved if isinstance(saved, dict) else None, record.get("method", "eagle"))
     figures.score_curve_png(record, q.gt, post, crop_frame, img / f"{stem}_curve.png", label=label,
                             present=present)
     images["curve"] = f"img/{stem}_curve.png"
@@ -165,7 +188,8 @@ def build_report(
 ) -> Path:
     """Write OUT/index.html and OUT/img/*.png; returns the index path. Bad inputs raise InputError (the
     GT, the predictions and the frame truth before anything is written). `frame_truth`: frame_truth.json
-    (default: the one next to `gt`, when it exists)."""
+    (default: the one next to `gt`, when it exists). Every input and output path is checked before anything
+    is written (report/output.py); a run that fails leaves OUT as it was."""
     from eval.bootstrap import bootstrap_vq2d
     from eval.report_io import LABELS, LABELS_3D
     from eval.run import evaluate_vq2d_files, evaluate_vq3d_file
@@ -174,90 +198,115 @@ def build_report(
     opt = options or ReportOptions()
     pred, out = Path(pred), Path(out)
     cache_dir = Path(cache) if cache is not None else None
-    if cache_dir is not None and not cache_dir.is_dir():
-        raise InputError(f"{cache_dir}: frame cache folder not found (--cache)")
+    truth_path = frame_truth_path(frame_truth, gt)
+    # one checking pass over the options and every output path, then over every input file, before the
+    # report is written (into a staging folder, moved into OUT at the end: output.staged_output)
+    from eagle_cli import inputs
+    from eagle_cli.report.output import output_problems, staged_output
+    from eagle_cli.vq2d.records import queries_dir
+
+    given = [("--pred", pred), ("--gt", gt), ("--cache", cache_dir), ("--vq3d", vq3d), ("--compare", compare),
+             ("--frame-truth", truth_path), ("--pred (its records)", queries_dir(pred)),
+             ("--pred (its run config)", f"{pred}.config.json")]
+    problems = output_problems(out, [(o, Path(p)) for o, p in given if p is not None],
+                               [(o, Path(p)) for o, p in (("--cache", cache_dir),
+                                                          ("--pred (its records)", queries_dir(pred)))
+                                if p is not None])
+    if cache_dir is not None:
+        problems += inputs.check_input_folder("--cache", cache_dir)
+    problems += inputs.check_input_file("--vq3d", Path(vq3d) if vq3d is not None else None)
+    problems += inputs.check_input_file("--compare", Path(compare) if compare is not None else None)
+    inputs.raise_problems(problems)
     kw: dict[str, Any] = {"match": opt.match, "allow_missing": opt.allow_missing, "show": False}
     rep = evaluate_vq2d_files(gt, pred, **kw)
-    boot = bootstrap_vq2d(rep, opt.n_boot, opt.seed) if opt.n_boot > 0 else None
+    queries = rep.per_query.queries
     rows = rep.per_query_rows()
     cats = failure_categories(*(
         [r[k] for r in rows] for k in ("pred_start", "pred_end", "gt_start", "gt_end", "recovered_frames")
     ))
-    for r, c, q in zip(rows, cats, rep.per_query.queries, strict=True):
+    for r, c, q in zip(rows, cats, queries, strict=True):
         r["category"] = c
         r["object_title"] = q.gt.get("object_title")
-    truth_path = frame_truth_path(frame_truth, gt)
-    diags, present = ({}, {}) if truth_path is None else frame_truth_diagnoses(truth_path, pred,
-                                                                               rep.per_query.queries)
+    shown = panel_queries(rows, opt.panels)
+    records = read_records(pred, gt, queries, list(range(len(queries))) if truth_path is not None else shown)
+    diags, present = ({}, {}) if truth_path is None else frame_truth_diagnoses(truth_path, records, queries)
     for i, d in diags.items():
         rows[i].update(cause=d.cause, presence_auc=d.presence_auc, window_precision=100 * d.precision,
                        window_recall=100 * d.recall)
-    img = out / "img"
-    img.mkdir(parents=True, exist_ok=True)
-    shown = panel_queries(rows, opt.panels)
-
-    ci_note = (f" 95% CI: percentile bootstrap over queries, {opt.n_boot} resamples, seed {opt.seed}."
-               if boot else "")
-    sections = [(
-        "VQ2D metrics",
-        f"<p>{len(rows)} query sets; GT {html.escape(str(gt))}.{ci_note}</p>"
-        + html.metric_table(rep.metrics, METRIC_KEYS, LABELS, boot["ci95"] if boot else None),
-    )]
-    counts = Counter(cats)
-    sections.append(("Failure categories", html.category_table({k: counts.get(k, 0) for k in CATEGORIES},
-                                                               len(rows))))
-    if truth_path is not None:
-        from eval.diagnostics import summarize_diagnoses
-
-        summary = summarize_diagnoses([diags[i] for i in sorted(diags)])
-        sections.append(("Diagnostics against frame truth",
-                         html.diagnostics_section(summary, str(truth_path), len(rows))))
+    r3 = results3d = b3 = None
     if vq3d is not None:
-        from eagle_cli.report.figures import vq3d_topdown_png
         from eagle_cli.utils.io import read_json
         from eval.bootstrap import bootstrap_vq3d
-        from eval.vq3d import METRIC_KEYS as KEYS_3D
 
         r3 = evaluate_vq3d_file(vq3d, show=False)
+        results3d = read_json(vq3d)
         b3 = bootstrap_vq3d(r3, opt.n_boot, opt.seed) if opt.n_boot > 0 else None
-        vq3d_topdown_png(read_json(vq3d), r3.per_query, img / "vq3d_topdown.png")
-        sections.append(("VQ3D", f"<p>{html.escape(str(vq3d))}</p>"
-                         + html.metric_table(r3.metrics, KEYS_3D, LABELS_3D, b3["ci95"] if b3 else None)
-                         + '<img src="img/vq3d_topdown.png" alt="VQ3D top-down view">'))
+    cmp = None
     if compare is not None:
         from eval.stats import compare_vq2d
 
         other = evaluate_vq2d_files(gt, compare, **kw)
         cmp = compare_vq2d(other, rep, n_boot=opt.n_boot, seed=opt.seed, a_name=str(compare),
                            b_name=str(pred))
-        sections.append((f"Compared with {compare}", html.compare_section(cmp, set(shown))))
-
-    sections.append((
-        "Per query",
-        "<p>Click a header to sort. Queries with a panel below are linked.</p>"
-        + html.query_table(rows, set(shown), html.DIAGNOSTIC_COLUMNS if truth_path else ()),
-    ))
+    boot = bootstrap_vq2d(rep, opt.n_boot, opt.seed) if opt.n_boot > 0 else None
     post, post_note = _postprocess_config(pred)
-    caches: dict[str, Any] = {}
-    panels = []
-    for i in shown:
-        images, notes = _panel_images(rows[i], rep.per_query.queries[i], pred, img, post, cache_dir, caches,
-                                      present.get(i))
-        panels.append(html.panel(rows[i], images, "; ".join(notes)))
-    for c in caches.values():
-        if hasattr(c, "close"):
-            c.close()
-    what = "every query" if len(shown) == len(rows) else f"the {opt.panels} worst and {opt.panels} best"
-    intro = (f"<p>{what} by stIoU. Score curve: raw score (grey), median filtered (blue), local maxima, "
-             "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
-             "interval (green) and the predicted track (red)"
-             + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
-                if truth_path else "") + ". Frames: GT box green, prediction red.</p>")
-    if post_note:
-        intro += f'<p class="muted">{html.escape(post_note)}</p>'
-    sections.append(("Query panels", intro + "".join(panels)))
-    index = out / "index.html"
-    from eagle_cli.utils.io import atomic_write_text
 
-    atomic_write_text(index, html.page(f"eagle report: {pred.name}", sections))
-    return index
+    with staged_output(out) as stage:
+        img = stage / "img"
+        img.mkdir()
+        ci_note = (f" 95% CI: percentile bootstrap over queries, {opt.n_boot} resamples, seed {opt.seed}."
+                   if boot else "")
+        sections = [(
+            "VQ2D metrics",
+            f"<p>{len(rows)} query sets; GT {html.escape(str(gt))}.{ci_note}</p>"
+            + html.metric_table(rep.metrics, METRIC_KEYS, LABELS, boot["ci95"] if boot else None),
+        )]
+        counts = Counter(cats)
+        sections.append(("Failure categories",
+                         html.category_table({k: counts.get(k, 0) for k in CATEGORIES}, len(rows))))
+        if truth_path is not None:
+            from eval.diagnostics import summarize_diagnoses
+
+            summary = summarize_diagnoses([diags[i] for i in sorted(diags)])
+            sections.append(("Diagnostics against frame truth",
+                             html.diagnostics_section(summary, str(truth_path), len(rows))))
+        if r3 is not None:
+            from eagle_cli.report.figures import vq3d_topdown_png
+            from eval.vq3d import METRIC_KEYS as KEYS_3D
+
+            vq3d_topdown_png(results3d, r3.per_query, img / "vq3d_topdown.png")
+            sections.append(("VQ3D", f"<p>{html.escape(str(vq3d))}</p>"
+                             + html.metric_table(r3.metrics, KEYS_3D, LABELS_3D, b3["ci95"] if b3 else None)
+                             + '<img src="img/vq3d_topdown.png" alt="VQ3D top-down view">'))
+        if cmp is not None:
+            sections.append((f"Compared with {compare}", html.compare_section(cmp, set(shown))))
+
+        sections.append((
+            "Per query",
+            "<p>Click a header to sort. Queries with a panel below are linked.</p>"
+            + html.query_table(rows, set(shown), html.DIAGNOSTIC_COLUMNS if truth_path else ()),
+        ))
+        caches: dict[str, Any] = {}
+        panels = []
+        try:
+            for i in shown:
+                images, notes = _panel_images(rows[i], queries[i], pred, img, post, cache_dir, caches,
+                                              records.get(i), present.get(i))
+                panels.append(html.panel(rows[i], images, "; ".join(notes)))
+        finally:
+            for c in caches.values():
+                if hasattr(c, "close"):
+                    c.close()
+        what = "every query" if len(shown) == len(rows) else f"the {opt.panels} worst and {opt.panels} best"
+        intro = (f"<p>{what} by stIoU. Score curve: raw score (grey), median filtered (blue), local maxima, "
+                 "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
+                 "interval (green) and the predicted track (red)"
+                 + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
+                    if truth_path else "") + ". Frames: GT box green, prediction red.</p>")
+        if post_note:
+            intro += f'<p class="muted">{html.escape(post_note)}</p>'
+        sections.append(("Query panels", intro + "".join(panels)))
+        from eagle_cli.utils.io import atomic_write_text
+
+        atomic_write_text(stage / "index.html", html.page(f"eagle report: {pred.name}", sections))
+    return out / "index.html"

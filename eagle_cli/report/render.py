@@ -257,6 +257,7 @@ def compare_section(cmp: dict[str, Any], panel_ids: set[int]) -> str:
 def page(title: str, sections: list[tuple[str, str]]) -> str:
     """sections: (heading, HTML body) -> the whole document."""
     body = "".join(f"<h2>{escape(h)}</h2>{b}" for h, b in sections)
-    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{escape(title)}</title>'
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f'<meta name="generator" content="eagle report"><title>{escape(title)}</title>'
             f"<style>{CSS}</style></head><body><h1>{escape(title)}</h1>{body}"
             f"<script>{JS}</script></body></html>\n")

@@ -24,6 +24,12 @@ from eagle_cli.errors import DependencyError, InputError, Problem
 EXECUTORS = ("local", "ray")
 RAY_INSTALL = "pip install 'eagle-vq[ray]' (or: pip install ray) on the driver and on every worker node"
 FAULT_ENV = "EAGLE_FAULT_DIR"
+# joining a cluster at --ray-address: a TCP probe first (nothing listening fails at once, an address that
+# does not answer after this many seconds), then one connection attempt by Ray (its own ~40 s timeout,
+# unless RAY_gcs_server_port_wait_time_s is set) instead of its default 20 retries of ~40 s each
+RAY_PROBE_TIMEOUT_S = 10.0
+RAY_CONNECT_LIMIT_S = 60  # stated bound: an address that does not answer fails within this
+RAY_RETRIES_ENV = "RAY_gcs_server_port_wait_time_s"
 
 
 @dataclass(frozen=True)
@@ -69,21 +75,74 @@ def require_ray() -> Any:
     return ray
 
 
+def _host_port(address: str) -> tuple[str, int] | None:
+    """'HOST:PORT' or 'ray://HOST:PORT' (IPv6 as [::1]:PORT) -> (host, port); None for the addresses Ray
+    resolves itself ('auto', 'local', an address without a port)."""
+    rest = address.strip()
+    if "://" in rest:
+        rest = rest.split("://", 1)[1]
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return None
+    return host.strip("[]"), int(port)
+
+
+def probe_ray_address(address: str, timeout: float = RAY_PROBE_TIMEOUT_S) -> None:
+    """InputError naming `address` when nothing accepts a TCP connection there within `timeout` seconds
+    (Ray itself would retry for many minutes)."""
+    import socket
+
+    hp = _host_port(address)
+    if hp is None:
+        return
+    try:
+        with socket.create_connection(hp, timeout=timeout):
+            pass
+    except OSError as exc:
+        timed_out = isinstance(exc, TimeoutError)
+        why = f"no answer within {timeout:g} s" if timed_out else (exc.strerror or str(exc))
+        raise InputError(
+            f"cannot join the Ray cluster at --ray-address {address}: nothing answers at {hp[0]}:{hp[1]} "
+            f"({why}). Start it there (`ray start --head --port {hp[1]}`) or give the address that "
+            "`ray start` printed"
+        ) from None
+
+
+@contextmanager
+def _bounded_ray_retries() -> Iterator[None]:
+    """While joining a cluster: one connection attempt by Ray, not its default 20 (unless the user set
+    RAY_gcs_server_port_wait_time_s)."""
+    if RAY_RETRIES_ENV in os.environ:
+        yield
+        return
+    os.environ[RAY_RETRIES_ENV] = "1"
+    try:
+        yield
+    finally:
+        os.environ.pop(RAY_RETRIES_ENV, None)
+
+
 @contextmanager
 def ray_session(opts: ExecutorOptions) -> Iterator[Any]:
     """Connect to (or start) a Ray cluster for one run; a cluster this process had already joined is
-    reused and left running."""
+    reused and left running. An address that does not answer fails within RAY_CONNECT_LIMIT_S seconds
+    (at once when nothing listens there), with an InputError naming it."""
     ray = require_ray()
     started = False
     if not ray.is_initialized():
         kw: dict[str, Any] = {"logging_level": "WARNING"}
         if opts.address:
             kw["address"] = opts.address
+            probe_ray_address(opts.address)
         else:  # a new local cluster: no dashboard process on this machine
             kw["include_dashboard"] = False
         try:
-            ray.init(**kw)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
+            if opts.address:
+                with _bounded_ray_retries():
+                    ray.init(**kw)
+            else:
+                ray.init(**kw)
+        except (ConnectionError, ValueError, RuntimeError, TimeoutError) as exc:
             where = f"the Ray cluster at --ray-address {opts.address}" if opts.address else "a local cluster"
             raise InputError(f"cannot start or join {where}: {exc}") from None
         started = True

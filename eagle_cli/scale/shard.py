@@ -23,7 +23,9 @@ from typing import Any
 
 from eagle_cli.errors import InputError
 
-_SHARD = re.compile(r"^\s*(\d+)\s*/\s*(\d+)\s*$")
+_SHARD = re.compile(r"^\s*([0-9]+)\s*/\s*([0-9]+)\s*$")
+# the partition keeps one heap entry per shard: a bound keeps a typo (0/200000000) from eating the memory
+MAX_SHARDS = 100_000
 
 
 @dataclass(frozen=True)
@@ -50,15 +52,17 @@ def shard_file_name(name: str, index: int | str, count: int) -> str:
 
 
 def parse_shard(text: str | None, option: str = "--shard") -> Shard | None:
-    """'I/N' -> Shard(I, N) with 0 <= I < N; None -> None."""
+    """'I/N' -> Shard(I, N) with 0 <= I < N <= MAX_SHARDS; None -> None."""
     if text is None:
         return None
-    m = _SHARD.match(str(text))
+    m = _SHARD.match(str(text)) if len(str(text)) <= 40 else None
     if not m:
-        raise InputError(f"{option} {text!r}: expected I/N, e.g. 0/8 (shards are numbered 0..N-1)")
+        raise InputError(f"{option} {str(text)[:40]!r}: expected I/N, e.g. 0/8 (shards are numbered 0..N-1)")
     i, n = int(m.group(1)), int(m.group(2))
     if n < 1 or not 0 <= i < n:
         raise InputError(f"{option} {text!r}: expected 0 <= I < N and N >= 1, found I={i}, N={n}")
+    if n > MAX_SHARDS:
+        raise InputError(f"{option} {text!r}: expected at most N = {MAX_SHARDS} shards, found N={n}")
     return Shard(i, n)
 
 

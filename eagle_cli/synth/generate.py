@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from eagle_cli.config import SynthConfig, SynthDifficulty
+from eagle_cli.config import SEED_MAX, SynthConfig, SynthDifficulty
 from eagle_cli.errors import InputError
 from eagle_cli.synth import annotate as an
 from eagle_cli.synth.camera_path import PathParams, intrinsics_from_hfov, plan_camera_path
@@ -77,6 +77,8 @@ class SynthOptions:
             raise InputError(f"--workers {self.workers}: expected 0 (auto) or more")
         if not self.split or "/" in self.split:
             raise InputError(f"--split {self.split!r}: expected a plain name such as val")
+        if not 0 <= self.seed <= SEED_MAX:  # numpy seeds are >= 0; the same bound as the config's seeds
+            raise InputError(f"--seed {self.seed}: expected an integer >= 0 and <= {SEED_MAX}")
 
 
 ProgressFn = Callable[[str, int, int], None]  # (stage, done, total)

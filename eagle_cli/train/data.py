@@ -20,7 +20,8 @@ frame without the target: of another DAVIS sequence, or a synth sequence's own f
 
 from __future__ import annotations
 
-import json
+import hashlib
+import zipfile
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ import cv2
 import numpy as np
 
 from eagle_cli.config import MaskConfig, TrainConfig
-from eagle_cli.errors import InputError
+from eagle_cli.errors import InputError, Problem
 from eagle_cli.geometry.letterbox import Letterbox, letterbox_image, make_letterbox
 
 MIN_MASK_PX = 16  # letterboxed pixels for a target to count as present
@@ -87,6 +88,14 @@ class DavisSequence(TrainSequence):
         if not self.files:
             raise InputError(f"{self.root}/frames: no JPEG frames")
         self.num_frames = len(self.files)
+        # every frame's mask is there before any work (a missing one would fail mid-run)
+        missing = [f.name for f in self.files if not self.mask_path(f).is_file()]
+        if missing:
+            more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+            raise InputError(
+                f"{self.root}/masks: no mask for {len(missing)} of {self.num_frames} frame(s) "
+                f"({', '.join(missing[:3])}{more}; expected masks/<frame>.png for each frames/<frame>.jpg)"
+            )
         first = cv2.imread(str(self.files[0]))
         if first is None:
             raise InputError(f"{self.files[0]}: unreadable frame")
@@ -100,8 +109,11 @@ class DavisSequence(TrainSequence):
             raise InputError(f"{self.files[i]}: unreadable frame")
         return letterbox_image(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.letterbox)
 
+    def mask_path(self, frame: Path) -> Path:
+        return self.root / "masks" / frame.with_suffix(".png").name
+
     def _mask(self, i: int) -> np.ndarray:
-        path = self.root / "masks" / self.files[i].with_suffix(".png").name
+        path = self.mask_path(self.files[i])
         m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if m is None:
             raise InputError(f"{path}: missing or unreadable mask")
@@ -113,8 +125,60 @@ def davis_sequences(real_dir: Path, cfg: TrainConfig, size: int) -> list[TrainSe
     root = Path(real_dir) / "davis2016"
     if not root.is_dir():
         raise InputError(f"{real_dir}: no davis2016/ folder (expected the shared real-data layout)")
-    names = sorted(p.name for p in root.iterdir() if (p / "masks").is_dir())
-    return [DavisSequence(Path(real_dir), n, size) for n in names if n not in cfg.heldout_sequences]
+    names = sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
+    names = [n for n in names if n not in cfg.heldout_sequences]
+    no_masks = [n for n in names if (root / n / "frames").is_dir() and not (root / n / "masks").is_dir()]
+    if no_masks:
+        raise InputError(
+            f"{root}: {len(no_masks)} training sequence(s) have frames/ but no masks/ folder: "
+            f"{', '.join(no_masks)} (DAVIS-2016 gives each frame's mask as masks/<frame>.png)"
+        )
+    return [DavisSequence(Path(real_dir), n, size) for n in names if (root / n / "masks").is_dir()]
+
+
+def _digest(h: Any, path: Path) -> None:
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def annotations_fingerprint(annotations_path: Path) -> str:
+    """sha256 (16 hex) of the training annotations: the annotation file, and the `eagle synth --masks`
+    files next to it (dataset.json, masks/*.npz) when there."""
+    h = hashlib.sha256()
+    root = Path(annotations_path).parent
+    files = [Path(annotations_path), root / "dataset.json", *sorted((root / "masks").glob("*.npz"))]
+    for f in files:
+        if f.is_file():
+            h.update(f"\0{f.relative_to(root)}\0".encode())
+            _digest(h, f)
+    return h.hexdigest()[:16]
+
+
+def cache_fingerprint(sequences: list[TrainSequence]) -> str | None:
+    """sha256 (16 hex) of the frame-cache clips the sequences read (each clip's own fingerprint)."""
+    clips = sorted({(s.cache.clip_uid, s.cache.fingerprint) for s in sequences
+                    if isinstance(s, CacheSequence)})
+    if not clips:
+        return None
+    return hashlib.sha256(repr(clips).encode()).hexdigest()[:16]
+
+
+def real_fingerprint(sequences: list[TrainSequence]) -> str | None:
+    """sha256 (16 hex) of the DAVIS sequences trained on: names, frame and mask bytes."""
+    davis = [s for s in sequences if isinstance(s, DavisSequence)]
+    if not davis:
+        return None
+    h = hashlib.sha256()
+    for s in davis:
+        for f in s.files:
+            for path in (f, s.mask_path(f)):
+                h.update(f"\0{s.name}/{path.parent.name}/{path.name}\0".encode())
+                _digest(h, path)
+    return h.hexdigest()[:16]
 
 
 class CacheSequence(TrainSequence):
@@ -171,11 +235,60 @@ class BoxSequence(CacheSequence):
 
 
 def _read_ids(path: Path) -> np.ndarray:
+    """The (T, H, W) integer id buffers of an `eagle synth --masks` clip; InputError naming the file."""
     try:
-        with np.load(path) as z:
-            return np.asarray(z["ids"])
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"{path}: cannot read the synth id buffers ({exc})") from None
+        z = np.load(path)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError(f"a single {type(z).__name__}, not an .npz archive")
+        with z:
+            ids = np.asarray(z["ids"])
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(
+            f"{path}: cannot read the synth id buffers (expected an .npz with 'ids' from `eagle synth "
+            f"--masks`; {type(exc).__name__}: {exc})"
+        ) from None
+    if ids.ndim != 3 or ids.dtype.kind not in "iu":
+        raise InputError(f"{path}: 'ids': expected (frames, height, width) integers, found {ids.dtype} "
+                         f"{tuple(ids.shape)}")
+    return ids
+
+
+def _read_objects(ds_path: Path) -> dict[tuple[str, int, str], int]:
+    """(clip_uid, annotation_index, qset_id) -> object id from `eagle synth --masks`'s dataset.json."""
+    from eagle_cli.utils.io import read_json
+
+    ds = read_json(ds_path)
+    src = str(ds_path)
+    clips = ds.get("clips") if isinstance(ds, dict) else None
+    if not isinstance(clips, list):
+        found = type(clips).__name__ if isinstance(ds, dict) else type(ds).__name__
+        raise InputError(f"{src}: not an `eagle synth` dataset.json",
+                         [Problem(src, "clips", "a list of clips", found)])
+    out: dict[tuple[str, int, str], int] = {}
+    problems: list[Problem] = []
+    for ci, clip in enumerate(clips):
+        queries = clip.get("queries", []) if isinstance(clip, dict) else None
+        uid = clip.get("clip_uid") if isinstance(clip, dict) else None
+        if not isinstance(uid, str) or not isinstance(queries, list):
+            problems.append(Problem(src, f"clips[{ci}]", "an object with clip_uid (string) and queries "
+                                    "(list)", repr(clip)[:80]))
+            continue
+        for qi, q in enumerate(queries):
+            if not isinstance(q, dict):
+                problems.append(Problem(src, f"clips[{ci}].queries[{qi}]", "an object", repr(q)[:80]))
+                continue
+            ok = True
+            for key, kinds in (("annotation_index", (int,)), ("qset_id", (str, int)), ("object_id", (int,))):
+                v = q.get(key)
+                if not isinstance(v, kinds) or isinstance(v, bool):
+                    names = " or ".join("integer" if k is int else "string" for k in kinds)
+                    problems.append(Problem(src, f"clips[{ci}].queries[{qi}].{key}", names, repr(v)[:80]))
+                    ok = False
+            if ok:
+                out[(uid, int(q["annotation_index"]), str(q["qset_id"]))] = int(q["object_id"])
+    if problems:
+        raise InputError(f"{src}: {len(problems)} problem(s) in the synth dataset file", problems)
+    return out
 
 
 def annotation_sequences(
@@ -197,12 +310,7 @@ def annotation_sequences(
     objects: dict[tuple[str, int, str], int] = {}
     ds_path = root / "dataset.json"
     if ds_path.is_file():
-        ds = json.loads(ds_path.read_text(encoding="utf-8"))
-        for clip in ds.get("clips", []):
-            for q in clip.get("queries", []):
-                objects[(clip["clip_uid"], int(q["annotation_index"]), str(q["qset_id"]))] = int(
-                    q["object_id"]
-                )
+        objects = _read_objects(ds_path)
     tracks: dict[tuple[str, int, str], list[dict]] = {}
     for v in ann["videos"]:
         for c in v["clips"]:
@@ -222,6 +330,13 @@ def annotation_sequences(
         name = spec.key
         ids = ids_by_clip[spec.clip_uid]
         if ids is not None and key in objects:
+            lb = cache.letterbox
+            if tuple(ids.shape[1:]) != (lb.src_h, lb.src_w):
+                raise InputError(
+                    f"{root / 'masks' / (spec.clip_uid + '.npz')}: 'ids' frames are "
+                    f"{ids.shape[2]}x{ids.shape[1]}, the clip's frames {lb.src_w}x{lb.src_h} (masks of "
+                    "another clip?)"
+                )
             seq: TrainSequence = SynthMaskSequence(cache, name, ids, objects[key])
         else:
             boxes = {}

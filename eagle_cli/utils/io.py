@@ -11,11 +11,11 @@ import json
 import os
 import tempfile
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from eagle_cli.errors import InputError, Problem
+from eagle_cli.errors import InputError, OutputError, Problem
 
 if TYPE_CHECKING:  # numpy only for the .npz writer: `eagle evaluate --json` writes through here without it
     import numpy as np
@@ -26,21 +26,32 @@ os.umask(_UMASK)
 
 @contextmanager
 def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path next to `target`; rename it onto `target` if the block succeeds."""
+    """Yield a temporary path next to `target`; rename it onto `target` if the block succeeds.
+
+    An OSError while writing (a full disk, a folder made read-only) becomes an OutputError naming `target`
+    (one `error:` line in the CLI; still an OSError for callers that handle those); the temporary file is
+    removed whatever happens, and `target` keeps its old contents."""
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f"{suffix}.tmp", dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; results should be readable like any file
     try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f"{suffix}.tmp", dir=target.parent)
+    except OSError as exc:
+        raise OutputError.from_os_error(target, exc) from None
+    tmp_path = Path(tmp)
+    try:
+        os.close(fd)
+        os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; results should be readable like any file
         yield tmp_path
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp_path, target)
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise OutputError.from_os_error(target, exc) from None
     finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+        with suppress(OSError):
+            tmp_path.unlink(missing_ok=True)
 
 
 def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> None:

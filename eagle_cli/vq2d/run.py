@@ -187,8 +187,12 @@ def predict_vq2d(
     )
     preds = build_predictions(annotations, tracks, shard_set)
     if shard is not None:
+        from eagle_cli.vq2d.merge import FINGERPRINT_KEY, annotations_fingerprint
+
+        # `eagle merge` refuses parts of different configs, or predicted on another annotation file
         preds["shard"] = {**shard.to_dict(), "clips": len(shard_set or ()), "queries": len(specs),
-                          "config_hash": chash}  # `eagle merge` refuses parts of different configs
+                          "config_hash": chash,
+                          FINGERPRINT_KEY: annotations_fingerprint(iter_query_specs(annotations))}
     atomic_write_json(written, preds)
     return PredictSummary(
         written, len(specs), len(todo), reused, frames_done, seconds, cpu, chash, len(checked.skipped), shard
