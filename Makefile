@@ -41,6 +41,15 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
+# the real held-out sets and the tracking dev set, every variant the accuracy report compares (~40 min on 2 cores)
+REAL_VARIANTS := eagle eagle_presence template_features
+
+.PHONY: bench-real
+bench-real: $(STAMP)
+	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_track_heldout.json
+	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_dev --variants $(REAL_VARIANTS) --json bench/results/predict_track_dev.json
+	$(BIN)/python bench/bench_predict.py --workers 2 --dataset real_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_real_heldout_presence.json
+
 QUICK_OUT := $(if $(filter 1,$(UPDATE)),bench/results,bench/results/quick)
 
 bench-quick: $(STAMP)

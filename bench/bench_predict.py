@@ -302,6 +302,19 @@ def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = 
     ]
 
 
+# the EAGLE variants paired against the template on the same features (what EAGLE adds to it)
+VERSUS_TEMPLATE = ("eagle", "eagle_presence", "eagle_trained")
+
+
+def versus_template_rows(ann: Path, pred_dir: Path, names: list[str]) -> list[dict]:
+    """paired_rows of each run VERSUS_TEMPLATE variant against `template_features`, when both ran."""
+    base = pred_dir / "template_features.json"
+    if "template_features" not in names or not base.is_file():
+        return []
+    return [row for name in names if name in VERSUS_TEMPLATE and (pred_dir / f"{name}.json").is_file()
+            for row in paired_rows(ann, base, pred_dir / f"{name}.json", name, "template_features")]
+
+
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
     """Challenge predictions from the per-query records of `out`, ranking `score_key` with the default
     post-processing changed by `overrides` (the response_track step of eagle_cli/vq2d/postprocess.py)."""
@@ -431,6 +444,7 @@ def run(
             ref = tmp / "pred" / f"{ref_name}.json"
             if name != ref_name and ref.is_file():
                 rows += paired_rows(ds / "vq_val.json", ref, out, name, ref_name)
+        rows += versus_template_rows(ds / "vq_val.json", tmp / "pred", names)
         for name, (base_name, key, overrides) in POST_VARIANTS.items():
             out = tmp / "pred" / f"{base_name}.json"
             if variants is not None and name not in variants and base_name not in variants:

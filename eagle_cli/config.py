@@ -249,6 +249,15 @@ class FusionConfig(_Section):
         "visual crop's backbone features matched over the whole frame (cosine, multi-scale, the settings "
         "of `template`), the curve `postprocess.rule=presence` reads; 'none' = not computed"
     )
+    presence_self_templates: int = Field(
+        3, ge=0, le=16, description="presence=query_match: after the scan, cut this many more templates "
+        "from the query's own best-matching frames (at least presence_self_gap frames apart) and average "
+        "their curves with the crop's (dev presence AUC 0.963 -> 0.978 on the tracking set at 3); 0 = the "
+        "crop's template alone"
+    )
+    presence_self_gap: int = Field(
+        5, ge=0, description="the frames the self-templates are cut from lie more than this many frames apart"
+    )
     verify_scales: tuple[PositiveFloat, ...] = Field(
         (0.8, 1.0, 1.25), min_length=1,
         description="template sizes tried by the check, relative to the detection's size"
@@ -313,10 +322,10 @@ class PostprocessConfig(_Section):
         ">= presence_threshold, bridging at most absent_gap absent-looking frames (vq2d/postprocess.py)",
     )
     presence_slope: float = Field(
-        5.5081, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
+        6.3945, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
         "query's own two-class scale (`make calibrate-presence` fits slope and offset on the dev sets)"
     )
-    presence_offset: float = Field(1.1235, description="the offset of that calibration")
+    presence_offset: float = Field(0.6232, description="the offset of that calibration")
     presence_threshold: float = Field(
         0.5, gt=0.0, lt=1.0, description="frames at or above this P(present) look present"
     )

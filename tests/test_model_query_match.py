@@ -15,7 +15,12 @@ from eagle_cli.config import EagleConfig, TemplateConfig
 from eagle_cli.geometry.letterbox import make_letterbox
 from eagle_cli.model.features import ClipFeatures
 from eagle_cli.model.interfaces import LocalizationResult
-from eagle_cli.model.query_match import QueryMatcher, ncc_to_score
+from eagle_cli.model.query_match import (
+    QueryMatcher,
+    ncc_to_score,
+    pick_confident_frames,
+    self_template_presence,
+)
 from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.vq2d.queries import QuerySpec, build_query, iter_query_specs
 from eagle_cli.vq2d.records import make_record
@@ -120,9 +125,9 @@ def test_baseline_is_the_matcher_over_the_clip(setup):
 
 
 def test_eagle_presence_curve_is_the_baselines_score(setup):
-    """fusion.presence=query_match: one presence value per processed frame (ascending, like the other
-    curves), equal to the feature template's scores bit for bit (same raw features, same crop-frame pass);
-    EAGLE's own outputs do not move. presence=none: None."""
+    """fusion.presence=query_match without self-templates: one presence value per processed frame
+    (ascending, like the other curves), equal to the feature template's scores bit for bit (same raw
+    features, same crop-frame pass); EAGLE's own outputs do not move. presence=none: None."""
     from eagle_cli.baselines.feature_template import FeatureTemplateLocalizer
     from eagle_cli.model.localizer import EagleLocalizer
 
@@ -130,7 +135,8 @@ def test_eagle_presence_curve_is_the_baselines_score(setup):
     base = EagleLocalizer(cfg, backbone).localize(query)
     assert base.presence is None and "presence" not in base.timings
     for cells in (8, 3):  # 3: the crop box spans more cells, so frames and templates are resampled (r < 1)
-        qm_cfg = cfg.with_overrides(["fusion.presence=query_match", f"template.feature_cells={cells}"])
+        qm_cfg = cfg.with_overrides(["fusion.presence=query_match", f"template.feature_cells={cells}",
+                                     "fusion.presence_self_templates=0"])
         qm = EagleLocalizer(qm_cfg, backbone).localize(query)
         tcfg = qm_cfg.with_overrides(["method=template", "template.features=backbone"])
         ref = FeatureTemplateLocalizer(tcfg, backbone).localize(query)
@@ -141,6 +147,49 @@ def test_eagle_presence_curve_is_the_baselines_score(setup):
         assert qm.timings["presence"] > 0.0
         for k in ("frames", "scores", "boxes", "centers", "p_av", "p_lambda", "p_max", "s_conf", "verify"):
             assert np.array_equal(getattr(qm, k), getattr(base, k), equal_nan=True), k
+
+
+def test_pick_confident_frames_hand_worked():
+    scores = np.array([0.2, 0.9, 0.85, 0.1, 0.8, 0.95, 0.3])
+    boxes = np.tile([1.0, 1.0, 5.0, 5.0], (7, 1))
+    boxes[5] = np.nan  # the best score has no box: never picked
+    # best first: 1 (0.9); 2 (0.85) is within gap 1 of 1; 4 (0.8) is 3 away; 6 (0.3) is 2 away from 4
+    assert pick_confident_frames(scores, boxes, 3, 1) == [1, 4, 6]
+    assert pick_confident_frames(scores, boxes, 3, 0) == [1, 2, 4]
+    assert pick_confident_frames(scores, boxes, 2, 10) == [1]  # everything else lies within the gap
+    assert pick_confident_frames(scores, boxes, 0, 1) == []
+    # ties: the lower index first
+    assert pick_confident_frames(np.array([0.5, 0.5, 0.5]), np.ones((3, 4)), 2, 0) == [0, 1]
+
+
+def test_self_template_presence_is_the_mean_of_the_curves():
+    base = np.array([0.0, 0.6, 1.0])
+    extra = [np.array([0.3, 0.0, 1.0]), np.array([0.3, 0.3, 0.4])]
+    np.testing.assert_allclose(self_template_presence(base, extra), [0.2, 0.3, 0.8])
+    assert self_template_presence(base, []) is base
+
+
+def test_eagle_presence_with_self_templates_against_a_recomputation(setup):
+    """The default presence adds templates cut from the query's best-matching frames: recomputed here from
+    the crop's curve and boxes, the frames' raw features and QueryMatcher.from_features, averaged."""
+    from eagle_cli.model.localizer import EagleLocalizer
+
+    query, cfg, backbone = setup
+    qm_cfg = cfg.with_overrides(["fusion.presence=query_match", "fusion.presence_self_gap=2"])
+    assert qm_cfg.fusion.presence_self_templates == 3
+    res = EagleLocalizer(qm_cfg, backbone).localize(query)
+    n = query.query_frame
+    order = list(range(n))[::-1]  # the backward scan
+    raw = ClipFeatures(backbone, 8, 0).get(query.frames, order)
+    crop = QueryMatcher.from_query(backbone, query, qm_cfg.template)
+    p0, b0 = crop.match(raw)
+    picks = pick_confident_frames(p0, b0, 3, 2)
+    assert len(picks) == 3 and all(abs(a - b) > 2 for a in picks for b in picks if a != b)
+    extra = [QueryMatcher.from_features(raw[i], query.frames.letterbox, b0[i], backbone.stride,
+                                        qm_cfg.template).match(raw)[0] for i in picks]
+    want = (p0 + sum(extra)) / 4
+    np.testing.assert_allclose(res.presence, want[::-1], rtol=0, atol=1e-12)  # ascending frames
+    assert not np.allclose(want, p0)  # the self-templates changed the curve
 
 
 def _result(presence: np.ndarray | None) -> LocalizationResult:

@@ -1,8 +1,9 @@
 """Real frames, held-out tracking plans: the presence curve separates present from absent frames.
 
 The curve is the visual crop's backbone features matched over each whole frame: the feature template's
-score, which EAGLE's `fusion.presence=query_match` reproduces exactly (tests/test_model_query_match.py),
-so the template method measures it at a third of EAGLE's cost. Three held-out splices (small objects,
+score, which EAGLE's `fusion.presence=query_match` starts from (exactly, with
+`fusion.presence_self_templates=0`: tests/test_model_query_match.py), so the template method measures
+it at a third of EAGLE's cost. Three held-out splices (small objects,
 0.5-2 % of the frame: a pedestrian twice, a deer's head), nothing tuned on them.
 
 The threshold was measured once (2026-12-24, this CPU): mean presence AUC over the three queries

@@ -58,7 +58,7 @@ from eagle_cli.model.memories.amm import AppearanceModel, augment_query
 from eagle_cli.model.memories.bank import admits, mask_bbox
 from eagle_cli.model.memories.glm import GLMResponse, LocalisationModel, target_size_cells
 from eagle_cli.model.memories.label_encoder import WeightFreeWeightEncoder
-from eagle_cli.model.query_match import QueryMatcher
+from eagle_cli.model.query_match import QueryMatcher, pick_confident_frames, self_template_presence
 from eagle_cli.model.verify import crop_patch, verify_detection
 
 MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
@@ -262,6 +262,33 @@ class EagleLocalizer:
         self.state.query_wh = np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float64)
         self.state.query_patch = crop_patch(query.crop_frame, query.crop_box)
         return self.state
+
+    def self_template_presence(
+        self, query: QueryInput, order: list[int], presence: np.ndarray, boxes: np.ndarray
+    ) -> np.ndarray:
+        """The presence curve (n,) in scan order with templates cut from the query's own frames: the
+        `fusion.presence_self_templates` best-matching frames (query_match.pick_confident_frames), each
+        frame's features at its matched box (letterboxed pixels, `boxes` (n, 4)) as one more QueryMatcher,
+        every frame matched again (features from the clip's feature store) and the curves averaged."""
+        fc = self.cfg.fusion
+        picks = pick_confident_frames(presence, boxes, fc.presence_self_templates, fc.presence_self_gap)
+        if not picks:
+            return presence
+        stride = self.backbone.stride
+        lb = query.frames.letterbox
+        extra_matchers = [
+            QueryMatcher.from_features(self.clip_features.get(query.frames, [order[i]])[0].float().cpu(), lb,
+                                       boxes[i], stride, self.cfg.template)
+            for i in picks
+        ]
+        curves = np.zeros((len(extra_matchers), len(order)))
+        start = 0
+        for idx in aligned_batches(order, self.clip_features.block):
+            raw = self.clip_features.get(query.frames, idx)
+            for m, matcher in enumerate(extra_matchers):
+                curves[m, start : start + len(idx)] = matcher.match(raw)[0]
+            start += len(idx)
+        return self_template_presence(presence, list(curves))
 
     def frame_score(self, frame: np.ndarray, out: FrameOutput) -> tuple[float, float]:
         """(ranking score, verification v) of one frame's output, per `cfg.fusion.score`
@@ -484,6 +511,7 @@ class EagleLocalizer:
         centers = np.full((n, 2), np.nan)
         scores, s_conf, verify, p_av, p_lam, p_max = (np.zeros(n) for _ in range(6))
         presence = None if matcher is None else np.zeros(n)
+        presence_boxes = np.full((n, 4), np.nan)
         blur = np.asarray(query.frames.blur_flags, bool)
         start = 0
         # batches inside aligned blocks: a block's features are computed once per clip (ClipFeatures)
@@ -499,7 +527,8 @@ class EagleLocalizer:
             timings["backbone"] = timings.get("backbone", 0.0) + t2 - t1
             if matcher is not None and presence is not None:
                 # the feature template's score on the same raw features (model/query_match.py)
-                presence[start : start + len(idx)] = matcher.match(raw)[0]
+                sl = slice(start, start + len(idx))
+                presence[sl], presence_boxes[sl] = matcher.match(raw)
                 timings["presence"] += time.process_time() - t2
             for j, fno in enumerate(idx):
                 i = start + j
@@ -521,6 +550,10 @@ class EagleLocalizer:
             start += len(idx)
             if progress is not None:
                 progress(len(idx))
+        if matcher is not None and presence is not None and cfg.fusion.presence_self_templates > 0:
+            tp = time.process_time()
+            presence = self.self_template_presence(query, order, presence, presence_boxes)
+            timings["presence"] += time.process_time() - tp
         timings["update_amm"] = self.update_times["amm"]
         timings["update_glm"] = self.update_times["glm"]
         timings["total"] = time.process_time() - t0

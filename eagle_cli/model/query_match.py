@@ -151,3 +151,21 @@ class QueryMatcher:
         """raw_feats (B, C, H, W) raw backbone features of B frames (as `ClipFeatures.get` serves them) ->
         (scores (B,) float64 in [0, 1], boxes (B, 4) float64 xyxy letterboxed pixels, NaN where none)."""
         return self.match_resampled(*self.resample(raw_feats))
+
+
+def pick_confident_frames(scores: np.ndarray, boxes: np.ndarray, k: int, gap: int) -> list[int]:
+    """scores (n,), boxes (n, 4) (NaN rows: no box) -> up to k indices, best score first, each with a
+    finite box and more than `gap` indices away from every earlier pick (ties: the lower index first)."""
+    picks: list[int] = []
+    for i in np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable"):
+        if len(picks) == k:
+            break
+        if np.all(np.isfinite(boxes[i])) and all(abs(int(i) - j) > gap for j in picks):
+            picks.append(int(i))
+    return picks
+
+
+def self_template_presence(base: np.ndarray, extra: list[np.ndarray]) -> np.ndarray:
+    """The crop's curve (n,) and the curves (n,) of the templates cut from the query's own frames -> their
+    mean (n,): one confident frame matched by mistake moves the curve by 1 / (1 + len(extra)) at most."""
+    return (np.asarray(base, dtype=np.float64) + np.sum(extra, axis=0)) / (1 + len(extra)) if extra else base
