@@ -41,7 +41,8 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
-# the real held-out sets and the tracking dev set, every variant the accuracy report compares (~40 min on 2 cores)
+# the real held-out sets, the tracking dev set and the synth bench with the presence rule: every variant the
+# accuracy report compares there (~1 h on 2 cores)
 REAL_VARIANTS := eagle eagle_presence template_features
 
 .PHONY: bench-real
@@ -49,6 +50,7 @@ bench-real: $(STAMP)
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_track_heldout.json
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_dev --variants $(REAL_VARIANTS) --json bench/results/predict_track_dev.json
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset real_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_real_heldout_presence.json
+	$(BIN)/python bench/bench_predict.py --workers 2 --variants eagle eagle_presence --json bench/results/predict_synth42_presence.json
 
 QUICK_OUT := $(if $(filter 1,$(UPDATE)),bench/results,bench/results/quick)
 
