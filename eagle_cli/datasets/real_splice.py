@@ -333,6 +333,50 @@ def clip_record(clip_uid: str, num_frames: int, annotation: dict[str, Any]) -> d
     }
 
 
+def select_plans(plan_sets: dict[str, Sequence[Any]], plan_set: str, clips: Sequence[str] | None,
+                 kind: str) -> list[Any]:
+    """The plans of `plan_set` (all, or those named in `clips`, in the set's order); InputError for an
+    unknown set or name. `kind` names the plans in the message ("splice", "tracking")."""
+    if plan_set not in plan_sets:
+        raise InputError(f"plan_set: expected one of {sorted(plan_sets)}, found {plan_set!r}")
+    plans = list(plan_sets[plan_set])
+    if clips is not None:
+        names = [p.name for p in plans]
+        unknown = [c for c in clips if c not in names]
+        if unknown:
+            raise InputError(f"clips: unknown {kind} plan(s) {unknown}; expected names from {names}")
+        plans = [p for p in plans if p.name in set(clips)]
+    return plans
+
+
+def query_set_record(query_frame: int, object_title: str, crop_box: np.ndarray, crop_frame: int,
+                     track: Sequence[tuple[int, np.ndarray]], size: tuple[int, int]) -> dict[str, Any]:
+    """One valid Ego4D query set: its query frame, the visual crop (box xyxy on `crop_frame`) and the
+    response track [(frame, box xyxy)], boxes at original resolution `size` (W, H)."""
+    return {
+        "is_valid": True,
+        "errors": [],
+        "warnings": [],
+        "query_frame": query_frame,
+        "query_video_frame": int(CANONICAL_FPS / CLIP_FPS) * query_frame,
+        "object_title": object_title,
+        "visual_crop": box_record(crop_box, crop_frame, size),
+        "response_track": [box_record(b, f, size) for f, b in track],
+    }
+
+
+def write_real_dataset(out: Path, ann_path: Path, annotations: dict[str, Any], meta: dict[str, Any],
+                       truth: dict[str, dict[str, list[Any]]]) -> None:
+    """Validate the annotations, then write dataset.json (`meta`), frame_truth.json and, last, the
+    annotations, whose presence marks a finished set."""
+    from data_schemas import validate
+
+    validate(annotations, "vq2d_annotations", str(ann_path))
+    atomic_write_json(out / "dataset.json", meta, indent=1)
+    write_frame_truth(out / FRAME_TRUTH_FILE, truth)
+    atomic_write_json(ann_path, annotations)
+
+
 def check_plan(plan: SplicePlan, sources: RealSources) -> None:
     """A plan must be A, B, A, B with A continuing where it left off, inside the sequences' frame ranges."""
     segs = plan.segments
@@ -389,20 +433,11 @@ def build_spliced_dataset(
     if size is not None and (len(size) != 2 or any(int(v) <= 0 or int(v) % 2 for v in size)):
         raise InputError(f"size: expected (W, H) with positive even sides (H.264 yuv420p), found {size!r}")
     size = None if size is None else (int(size[0]), int(size[1]))
-    if plan_set not in PLAN_SETS:
-        raise InputError(f"plan_set: expected one of {sorted(PLAN_SETS)}, found {plan_set!r}")
-    plans = list(PLAN_SETS[plan_set])
-    if clips is not None:
-        names = [p.name for p in plans]
-        unknown = [c for c in clips if c not in names]
-        if unknown:
-            raise InputError(f"clips: unknown splice plan(s) {unknown}; expected names from {names}")
-        plans = [p for p in plans if p.name in set(clips)]
+    plans = select_plans(PLAN_SETS, plan_set, clips, "splice")
     sources = RealSources(shared_real_dir)
     for plan in plans:
         check_plan(plan, sources)
 
-    from data_schemas import validate
     from eagle_cli.synth.video import ClipWriter
 
     out = Path(out_dir)
@@ -440,16 +475,8 @@ def build_spliced_dataset(
         areas = np.array([np.prod(boxes[f][2:] - boxes[f][:2]) for f in range(first[0], first[1] + 1)])
         best = np.argsort(-areas, kind="stable")[: min(CROP_CANDIDATES, len(areas))]
         crop_frame = first[0] + int(best[int(rng.integers(len(best)))])
-        qset = {
-            "is_valid": True,
-            "errors": [],
-            "warnings": [],
-            "query_frame": query_frame,
-            "query_video_frame": int(CANONICAL_FPS / CLIP_FPS) * query_frame,
-            "object_title": plan.object_title,
-            "visual_crop": box_record(boxes[crop_frame], crop_frame, clip_size),
-            "response_track": [box_record(boxes[f], f, clip_size) for f in range(track[0], track[1] + 1)],
-        }
+        qset = query_set_record(query_frame, plan.object_title, boxes[crop_frame], crop_frame,
+                                [(f, boxes[f]) for f in range(track[0], track[1] + 1)], clip_size)
         annotation = {"annotation_uid": ann_uid, "warnings": [], "query_sets": {"1": qset}}
         videos.append(
             {"video_uid": video_uid, "split": SPLIT, "clips": [clip_record(clip_uid, n, annotation)]}
@@ -488,20 +515,14 @@ def build_spliced_dataset(
         "manifest": "eagle-real-splice://val/manifest.csv",
         "videos": videos,
     }
-    validate(annotations, "vq2d_annotations", str(ann_path))
-    atomic_write_json(
-        out / "dataset.json",
-        {
-            "generator": "eagle_cli.datasets.real_splice",
-            "seed": seed,
-            "fps": fps,
-            "clip_fps": CLIP_FPS,
-            "size": list(size) if size else None,
-            "source": str(Path(shared_real_dir).resolve()),
-            "clips": provenance,
-        },
-        indent=1,
-    )
-    write_frame_truth(out / FRAME_TRUTH_FILE, truth)
-    atomic_write_json(ann_path, annotations)
+    meta = {
+        "generator": "eagle_cli.datasets.real_splice",
+        "seed": seed,
+        "fps": fps,
+        "clip_fps": CLIP_FPS,
+        "size": list(size) if size else None,
+        "source": str(Path(shared_real_dir).resolve()),
+        "clips": provenance,
+    }
+    write_real_dataset(out, ann_path, annotations, meta, truth)
     return annotations

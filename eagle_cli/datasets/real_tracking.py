@@ -47,23 +47,24 @@ from typing import Any
 import cv2
 import numpy as np
 
-from data_schemas.frame_truth import FRAME_TRUTH_FILE, frame_truth_key, write_frame_truth
+from data_schemas.frame_truth import frame_truth_key
 from eagle_cli.datasets.real_splice import (
     ANNOTATION_DATE,
-    CANONICAL_FPS,
     CLIP_FPS,
     CROP_CANDIDATES,
     SPLIT,
     VQ2D_VERSION,
     X264_PRESET,
-    box_record,
     check_fps,
     clip_record,
     fit_to_size,
+    query_set_record,
     seeded_uuid,
+    select_plans,
+    write_real_dataset,
 )
 from eagle_cli.errors import InputError, Problem
-from eagle_cli.utils.io import atomic_write_json, refuse_overwrite
+from eagle_cli.utils.io import refuse_overwrite
 
 LTMU = "ltmu_yamaha"
 # Every STEPS[s]-th shipped frame: 5 fps (the sources are 30 fps; ltmu_yamaha and otb_lemming ship every
@@ -384,20 +385,11 @@ def build_tracking_dataset(
         overwrite: replace an existing `out_dir/vq_val.json`.
     """
     repeat_n = check_fps(fps)
-    if plan_set not in PLAN_SETS:
-        raise InputError(f"plan_set: expected one of {sorted(PLAN_SETS)}, found {plan_set!r}")
-    plans = list(PLAN_SETS[plan_set])
-    if clips is not None:
-        names = [p.name for p in plans]
-        unknown = [c for c in clips if c not in names]
-        if unknown:
-            raise InputError(f"clips: unknown tracking plan(s) {unknown}; expected names from {names}")
-        plans = [p for p in plans if p.name in set(clips)]
+    plans = select_plans(PLAN_SETS, plan_set, clips, "tracking")
     sources = TrackingSources(shared_real_dir)
     for plan in plans:
         check_plan(plan, sources)
 
-    from data_schemas import validate
     from eagle_cli.synth.video import ClipWriter
 
     out = Path(out_dir)
@@ -441,16 +433,8 @@ def build_tracking_dataset(
             best = sorted(cand, key=lambda f: -area[f])[:CROP_CANDIDATES]  # stable: earlier first on ties
             crop_frame = best[int(rng.integers(len(best)))]
             qid = str(k + 1)
-            qsets[qid] = {
-                "is_valid": True,
-                "errors": [],
-                "warnings": [],
-                "query_frame": query_frame,
-                "query_video_frame": int(CANONICAL_FPS / CLIP_FPS) * query_frame,
-                "object_title": plan.object_title,
-                "visual_crop": box_record(boxes[crop_frame], crop_frame, clip_size),
-                "response_track": [box_record(boxes[f], f, clip_size) for f in range(s, e + 1)],
-            }
+            qsets[qid] = query_set_record(query_frame, plan.object_title, boxes[crop_frame], crop_frame,
+                                          [(f, boxes[f]) for f in range(s, e + 1)], clip_size)
             truth[frame_truth_key(clip_uid, 0, qid)] = {
                 "present": [int(v) for v in visible],
                 "boxes": [None if b is None else [float(v) for v in b] for b in boxes],
@@ -484,21 +468,15 @@ def build_tracking_dataset(
         "manifest": f"eagle-real-tracking://{plan_set}/manifest.csv",
         "videos": videos,
     }
-    validate(annotations, "vq2d_annotations", str(ann_path))
-    atomic_write_json(
-        out / "dataset.json",
-        {
-            "generator": "eagle_cli.datasets.real_tracking",
-            "plan_set": plan_set,
-            "seed": seed,
-            "fps": fps,
-            "clip_fps": CLIP_FPS,
-            "steps": STEPS,
-            "source": str(Path(shared_real_dir).resolve()),
-            "clips": provenance,
-        },
-        indent=1,
-    )
-    write_frame_truth(out / FRAME_TRUTH_FILE, truth)
-    atomic_write_json(ann_path, annotations)
+    meta = {
+        "generator": "eagle_cli.datasets.real_tracking",
+        "plan_set": plan_set,
+        "seed": seed,
+        "fps": fps,
+        "clip_fps": CLIP_FPS,
+        "steps": STEPS,
+        "source": str(Path(shared_real_dir).resolve()),
+        "clips": provenance,
+    }
+    write_real_dataset(out, ann_path, annotations, meta, truth)
     return annotations

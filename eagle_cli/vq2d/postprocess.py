@@ -69,6 +69,31 @@ def local_maxima(x: np.ndarray) -> np.ndarray:
     return np.asarray(peaks, dtype=np.int64)
 
 
+def smooth_before_query(
+    frames: np.ndarray, scores: np.ndarray, cfg: PostprocessConfig, query_frame: int
+) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, dict[str, Any]]:
+    """The start both window rules share: frames (n,) ascending and raw scores (n,) -> (frames as int64,
+    m = how many frames lie before query_frame, the median-filtered curve of those m frames, the (n,)
+    smoothed curve with NaN from m on, info with fallback "no_frames" (m = 0) or "no_signal" (the
+    curve's max <= 0), else None). ValueError for mismatched shapes or frames not strictly ascending."""
+    frames = np.asarray(frames, dtype=np.int64)
+    scores = np.asarray(scores, dtype=np.float64)
+    if frames.shape != scores.shape:
+        raise ValueError(f"frames {frames.shape} and scores {scores.shape} differ")
+    if np.any(np.diff(frames) <= 0):
+        raise ValueError("frames must be strictly ascending")
+    n = int(np.searchsorted(frames, query_frame, side="left"))  # frames >= query_frame are ignored
+    smoothed = np.full(frames.shape, np.nan)
+    s = median_smooth(scores[:n], cfg.median_window, cfg.median_edge)
+    smoothed[:n] = s
+    info: dict[str, Any] = {"fallback": None, "peak_idx": None, "peaks": [], "surviving_peaks": []}
+    if n == 0:
+        info["fallback"] = "no_frames"
+    elif float(s.max()) <= 0.0:
+        info["fallback"] = "no_signal"
+    return frames, n, s, smoothed, info
+
+
 def select_response_window(
     frames: np.ndarray,
     scores: np.ndarray,
@@ -85,24 +110,10 @@ def select_response_window(
     (NaN for frames >= query_frame, which are ignored: the window never reaches the query frame) and
     diagnostics (peak index, peaks, surviving peaks, fallback name or None).
     """
-    frames = np.asarray(frames, dtype=np.int64)
-    scores = np.asarray(scores, dtype=np.float64)
-    if frames.shape != scores.shape:
-        raise ValueError(f"frames {frames.shape} and scores {scores.shape} differ")
-    if np.any(np.diff(frames) <= 0):
-        raise ValueError("frames must be strictly ascending")
-    n = int(np.searchsorted(frames, query_frame, side="left"))  # frames >= query_frame are ignored
-    smoothed = np.full(frames.shape, np.nan)
-    s = median_smooth(scores[:n], cfg.median_window, cfg.median_edge)
-    smoothed[:n] = s
-    info: dict[str, Any] = {"fallback": None, "peak_idx": None, "peaks": [], "surviving_peaks": []}
-    if n == 0:
-        info["fallback"] = "no_frames"
+    frames, n, s, smoothed, info = smooth_before_query(frames, scores, cfg, query_frame)
+    if info["fallback"] is not None:
         return 0, -1, 0.0, smoothed, info
     top = float(s.max())
-    if top <= 0.0:
-        info["fallback"] = "no_signal"
-        return 0, -1, 0.0, smoothed, info
     if n == 1:
         info["fallback"] = "single_frame"
     elif np.all(s == top):
@@ -217,22 +228,8 @@ def select_presence_window(
     passes the threshold),
     so it never spans more than `absent_gap` absent-looking frames. The query score is the window's mean
     P, comparable across queries. No frame passes: the single most likely frame ("none_present")."""
-    frames = np.asarray(frames, dtype=np.int64)
-    scores = np.asarray(scores, dtype=np.float64)
-    if frames.shape != scores.shape:
-        raise ValueError(f"frames {frames.shape} and scores {scores.shape} differ")
-    if np.any(np.diff(frames) <= 0):
-        raise ValueError("frames must be strictly ascending")
-    n = int(np.searchsorted(frames, query_frame, side="left"))
-    smoothed = np.full(frames.shape, np.nan)
-    s = median_smooth(scores[:n], cfg.median_window, cfg.median_edge)
-    smoothed[:n] = s
-    info: dict[str, Any] = {"fallback": None, "peak_idx": None, "peaks": [], "surviving_peaks": []}
-    if n == 0:
-        info["fallback"] = "no_frames"
-        return 0, -1, 0.0, smoothed, info
-    if float(s.max()) <= 0.0:
-        info["fallback"] = "no_signal"
+    frames, n, s, smoothed, info = smooth_before_query(frames, scores, cfg, query_frame)
+    if info["fallback"] is not None:
         return 0, -1, 0.0, smoothed, info
     p, split = presence_probability(s, frames[:n], cfg, crop_frame)
     info.update(split)
