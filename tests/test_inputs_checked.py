@@ -207,6 +207,22 @@ def test_damaged_cache_is_named_by_predict_and_healed_by_preprocess(
     assert predictions_of(tmp_path / "p.json") == predictions_of(tiny.pred2d)
 
 
+@pytest.mark.parametrize("uid", ["..", "a b", "../escaped"])
+def test_preprocess_refuses_clip_uids_that_are_not_plain_names(
+    tiny: TinySet, tmp_path: Path, uid: str, capsys
+) -> None:
+    """CACHE/<clip_uid> must stay inside CACHE: '..' would be the cache's parent (the rule of
+    eagle_cli/utils/names.py, shared with geometry and report)."""
+    ann = json.loads(tiny.ann_path.read_text())
+    ann["videos"][0]["clips"][0]["clip_uid"] = uid
+    path = tmp_path / "ann.json"
+    path.write_text(json.dumps(ann))
+    assert preprocess(path, tiny.clips, tmp_path / "cache") == 2
+    err = capsys.readouterr().err
+    assert _errors(err) and "videos[0].clips[0].clip_uid" in err and "plain name" in err
+    assert "Traceback" not in err and not (tmp_path / "cache").exists()
+
+
 @pytest.mark.parametrize(
     ("argv", "option"),
     [

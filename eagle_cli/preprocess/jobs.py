@@ -15,6 +15,7 @@ from typing import Any
 
 from eagle_cli.errors import InputError, Problem
 from eagle_cli.preprocess.cache import crop_key
+from eagle_cli.utils.names import plain_name_problems
 
 VIDEO_EXTENSIONS = (".mp4", ".MP4", ".mkv", ".MKV", ".mov", ".MOV", ".webm", ".avi")
 
@@ -111,9 +112,8 @@ def _check_fields(ann: Any, source: str) -> list[Problem]:
                 continue
             if clip.get("clip_uid") is None:
                 continue
-            if not isinstance(clip["clip_uid"], str) or not clip["clip_uid"] or "/" in clip["clip_uid"]:
-                out.append(Problem(source, f"{cp}.clip_uid", "a non-empty string without '/'",
-                                   repr(clip["clip_uid"])))
+            # it names the cache folder CACHE/<clip_uid>: the one plain-name rule of every command
+            out += plain_name_problems(source, f"{cp}.clip_uid", clip["clip_uid"])
             fps = clip.get("clip_fps", 5.0)
             if fps is not None and (not _is_num(fps) or fps <= 0):
                 out.append(Problem(source, f"{cp}.clip_fps", "a positive number", repr(fps)))
