@@ -377,8 +377,13 @@ class RunnerConfig(_Section):
         "faster single-threaded; 0 = torch default)"
     )
     feature_cache_mb: int = Field(
-        2048, ge=0, description="per process: a clip's backbone features kept in memory and shared by its "
-        "queries (model/features.py; 0 = recompute for every query)"
+        256, ge=0, description="per process: recent blocks of a clip's backbone features kept in memory "
+        "(model/features.py; 0 = none); with feature_store 'memory' the only copy shared by its queries"
+    )
+    feature_store: Literal["disk", "memory"] = Field(
+        "disk", description="disk: each clip's backbone features in PRED.json.features/ (removed once its "
+        "last query is done), shared by every worker, so one clip's queries run on all of them; memory: "
+        "per process only (feature_cache_mb)"
     )
 
 

@@ -41,10 +41,16 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed"),
         resolution: str = typer.Option("960x540", "--resolution", help="WxH, both even"),
         split: str = typer.Option("val", "--split"),
-        frames: str = typer.Option(
-            "150-250",
+        frames: str | None = typer.Option(
+            None,
             "--frames",
-            help="frames per clip (5 fps): N or MIN-MAX; 100-600 is the Ego4D-like range",
+            help="frames per clip (5 fps): N or MIN-MAX (default 150-250; 600-2400 with --profile ego4d)",
+            show_default=False,
+        ),
+        profile: str = typer.Option(
+            "default", "--profile",
+            help="default | ego4d: long clips (600-2400 frames), 3-6 query sets each, small objects seen "
+            "several times (docs/synth.md)",
         ),
         clips_per_video: int = typer.Option(2, "--clips-per-video", help="clips sharing one room / scan"),
         workers: int = typer.Option(0, "--workers", help="render processes (0 = one per CPU core, max 4)"),
@@ -57,7 +63,7 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing synth dataset"),
     ) -> None:
         """Generate a synthetic egocentric VQ2D/VQ3D benchmark with exact 2D and 3D ground truth."""
-        from eagle_cli.synth.generate import SynthOptions, generate_dataset
+        from eagle_cli.synth.generate import PROFILES, SynthOptions, generate_dataset
         from eagle_cli.synth.progress import rich_progress
 
         opts = SynthOptions(
@@ -67,7 +73,9 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             resolution=parse_resolution(resolution),
             split=split,
-            num_frames=parse_frames(frames),
+            num_frames=parse_frames(frames) if frames is not None
+            else PROFILES[profile].num_frames if profile in PROFILES else (150, 250),
+            profile=profile,  # type: ignore[arg-type]
             clips_per_video=clips_per_video,
             overwrite=overwrite,
             preview=preview,

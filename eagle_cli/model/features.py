@@ -6,9 +6,12 @@ frozen backbone's output does not depend on the query, so `ClipFeatures` compute
 clip) and keeps the blocks in memory, least recently used first out, within `max_bytes`.
 
 Every block is always computed as the same batch of frames, so a block served from memory is bit-identical
-to a recomputed one. The store belongs to one localizer (one backbone and config) and one frame source at a
+to a recomputed one. With a `DiskFeatureStore` attached (`store`, model/feature_store.py) a block missing
+from memory is read from disk before it is computed, and a computed block is written there, so the
+worker processes of one run share a clip's features and memory stays at `max_bytes` however long the clip.
+The in-memory blocks belong to one localizer (one backbone and config) and one frame source at a
 time: a new source (the next clip) empties it, so features never outlive the frames they came from.
-Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s8 at 448: 32 x 56 x 56 x 4 = 401 KB).
+Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from eagle_cli.model.feature_store import DiskFeatureStore
 from eagle_cli.model.interfaces import Backbone, FrameSource
 from eagle_cli.utils.lru import TensorLRU
 
@@ -50,6 +54,7 @@ class ClipFeatures:
         self._source: FrameSource | None = None
         self._blocks = TensorLRU(max_bytes)
         self.computed_frames = 0  # frames run through the backbone (for the timings)
+        self.store: DiskFeatureStore | None = None
 
     def _reset(self, source: FrameSource) -> None:
         self._source = source  # held, so its identity cannot be reused by another object
@@ -61,11 +66,33 @@ class ClipFeatures:
         hit = self._blocks.get(k)
         if hit is not None:
             return hit
+        store = self.store if self.store is not None and DiskFeatureStore.supports(source) else None
         lo, hi = k * self.block, min((k + 1) * self.block, int(source.num_frames))
-        feats = self.backbone(frames_to_tensor(source.frames(list(range(lo, hi))))).float().cpu()
-        self.computed_frames += hi - lo
+        feats = None if store is None else store.load(source, self.block, k)
+        if feats is None or feats.shape[0] != hi - lo:
+            feats = self.backbone(frames_to_tensor(source.frames(list(range(lo, hi))))).float().cpu()
+            self.computed_frames += hi - lo
+            if store is not None:
+                store.save(source, self.block, k, feats)
         self._blocks.put(k, feats)
         return feats
+
+    def blocks_of(self, frames: Sequence[int]) -> list[int]:
+        """The aligned blocks that hold `frames`, in order of first appearance."""
+        return list(dict.fromkeys(int(f) // self.block for f in frames))
+
+    def ensure(self, source: FrameSource, blocks: Sequence[int]) -> int:
+        """Compute and store (disk store only) every block of `blocks` not stored yet; returns the frames
+        computed. The precompute step of a run with several workers (eagle_cli/vq2d/workers.py)."""
+        if self.store is None or not DiskFeatureStore.supports(source):
+            return 0
+        if source is not self._source:
+            self._reset(source)
+        before = self.computed_frames
+        for k in blocks:
+            if not self.store.block_path(source, self.block, k).is_file():
+                self._block(source, int(k))
+        return self.computed_frames - before
 
     def get(self, source: FrameSource, idx: Sequence[int]) -> torch.Tensor:
         """(len(idx), C, h, w) raw features of frames `idx` of `source`, in the order given."""

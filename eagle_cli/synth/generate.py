@@ -35,6 +35,25 @@ from eagle_cli.utils.io import atomic_write_json
 
 GENERATOR_VERSION = "eagle-synth 1"
 Difficulty = Literal["easy", "medium", "hard"]
+Profile = Literal["default", "ego4d"]
+
+
+@dataclass(frozen=True)
+class ProfileParams:
+    """Clip statistics a profile sets (`eagle synth --profile`); see docs/synth.md for the choice."""
+
+    num_frames: tuple[int, int]  # inclusive range of frames per clip
+    queries_per_clip: tuple[int, int] | None  # inclusive range drawn per clip; None = --queries-per-clip
+    object_scale: float  # multiplies the difficulty preset's object scale
+    frames_per_visit: int  # one look at each target per this many frames (at least 3 looks)
+    target_segment_frames: tuple[int, int]  # frames spent on one look at a target
+
+
+# Ego4D VQ2D val: clips of a few hundred to a few thousand frames at 5 fps, several query sets per clip,
+# response tracks mostly 3-30 frames, objects mostly under 2 % of the frame, query frames over the clip
+PROFILES: dict[str, ProfileParams] = {
+    "ego4d": ProfileParams((600, 2400), (3, 6), 0.85, 300, (4, 22)),
+}
 
 
 @dataclass
@@ -56,7 +75,21 @@ class SynthOptions:
     # render processes; 0 = one per CPU core (at most 4). More than 1 uses 'spawn' processes, so a
     # calling script needs the usual `if __name__ == "__main__":` guard
     workers: int = 1
+    # "ego4d": long clips, 3-6 query sets each, small objects seen several times (PROFILES); it sets
+    # num_frames (unless given) and the queries per clip
+    profile: Profile = "default"
     config: SynthConfig = field(default_factory=SynthConfig)
+
+    @property
+    def profile_params(self) -> ProfileParams | None:
+        return PROFILES.get(self.profile)
+
+    @property
+    def max_queries_per_clip(self) -> int:
+        pp = self.profile_params
+        if pp is None or pp.queries_per_clip is None:
+            return self.queries_per_clip
+        return pp.queries_per_clip[1]
 
     def check(self) -> None:
         W, H = self.resolution
@@ -64,6 +97,8 @@ class SynthOptions:
             raise InputError(f"--resolution {W}x{H}: expected even width and height >= 32")
         if self.clips < 1:
             raise InputError(f"--clips {self.clips}: expected at least 1")
+        if self.profile not in ("default", *PROFILES):
+            raise InputError(f"--profile {self.profile!r}: expected default or {', '.join(PROFILES)}")
         if not 1 <= self.queries_per_clip <= 12:
             raise InputError(f"--queries-per-clip {self.queries_per_clip}: expected 1..12")
         lo, hi = self.num_frames
@@ -103,8 +138,9 @@ class ClipResult:
 
 def scene_params(opts: SynthOptions) -> SceneParams:
     pre = _preset(opts)
+    prof = opts.profile_params
     return SceneParams(
-        object_scale=pre.object_scale,
+        object_scale=pre.object_scale * (1.0 if prof is None else prof.object_scale),
         distractors_per_target=pre.distractors_per_target,
         distractor_similarity=pre.distractor_similarity,
         clutter_objects=pre.clutter_objects,
@@ -115,7 +151,7 @@ def scene_params(opts: SynthOptions) -> SceneParams:
 def make_scene(opts: SynthOptions, video_idx: int) -> Scene:
     """The room of one video (shared by its clips); a pure function of (seed, options, video_idx)."""
     return build_scene(
-        _rng(opts.seed, 1, video_idx), scene_params(opts), num_targets=opts.queries_per_clip + 1
+        _rng(opts.seed, 1, video_idx), scene_params(opts), num_targets=opts.max_queries_per_clip + 1
     )
 
 
@@ -126,6 +162,17 @@ class ClipPlan:
     clip_uid: str
     num_frames: int
     targets: list[int]
+    num_queries: int  # query sets asked of this clip
+
+
+def path_params(opts: SynthOptions, num_frames: int) -> PathParams:
+    """The camera path's parameters for one clip of `num_frames` frames under the options' profile."""
+    pre, prof = _preset(opts), opts.profile_params
+    pp = PathParams(fps=opts.config.fps, fast_turn_prob=pre.fast_turn_prob)
+    if prof is None:
+        return pp
+    visits = max(3, int(round(num_frames / prof.frames_per_visit)))
+    return dataclasses.replace(pp, target_visits=visits, target_segment_frames=prof.target_segment_frames)
 
 
 def render_clip(
@@ -145,7 +192,7 @@ def render_clip(
     cfg, pre = opts.config, _preset(opts)
     W, H = opts.resolution
     rng = _rng(opts.seed, 2, clip_idx)
-    pp = PathParams(fps=cfg.fps, fast_turn_prob=pre.fast_turn_prob)
+    pp = path_params(opts, num_frames)
     c2w = plan_camera_path(scene, rng, num_frames, targets, pp, jitter_scale=pre.jitter_scale)
     K = intrinsics_from_hfov(W, H, cfg.hfov_deg)
     renderer = Renderer(scene, K, W, H)
@@ -205,7 +252,8 @@ def render_clip(
 
 
 def _pick_queries(
-    scene: Scene, res: ClipResult, targets: list[int], opts: SynthOptions, rng: np.random.Generator
+    scene: Scene, res: ClipResult, targets: list[int], opts: SynthOptions, rng: np.random.Generator,
+    count: int,
 ) -> list[an.Query]:
     """One query per object, targets first, then other non-clutter objects as a fallback."""
     cfg = opts.config
@@ -221,7 +269,7 @@ def _pick_queries(
     fallback = [o.obj_id for o in scene.objects if o.obj_id not in targets and o.group >= 0]
     out: list[an.Query] = []
     for oid in targets + fallback:
-        if len(out) == opts.queries_per_clip:
+        if len(out) == count:
             break
         q = an.select_query(res.vis, oid, qp, rng)
         if q is not None:
@@ -352,8 +400,12 @@ def generate_dataset(
             crng = _rng(opts.seed, 4, clip_idx)
             lo, hi = opts.num_frames
             n = int(crng.integers(lo, hi + 1))
-            targets = [int(x) for x in crng.permutation(scene_targets)][: opts.queries_per_clip]
-            plans.append(ClipPlan(vi, clip_idx, an.seeded_uuid(uid_rng), n, targets))
+            nq = opts.queries_per_clip
+            prof = opts.profile_params
+            if prof is not None and prof.queries_per_clip is not None:
+                nq = int(crng.integers(prof.queries_per_clip[0], prof.queries_per_clip[1] + 1))
+            targets = [int(x) for x in crng.permutation(scene_targets)][:nq]
+            plans.append(ClipPlan(vi, clip_idx, an.seeded_uuid(uid_rng), n, targets, nq))
             clip_idx += 1
         videos.append((video_uid, plans))
     all_plans = [p for _, ps in videos for p in ps]
@@ -376,7 +428,7 @@ def generate_dataset(
             for k in timings:
                 timings[k] += res.timings[k]
             frames_total += n
-            queries = _pick_queries(scene, res, plan.targets, opts, crng)
+            queries = _pick_queries(scene, res, plan.targets, opts, crng, plan.num_queries)
             vsf = int(round(video_t * an.CANONICAL_FPS))
             anns2, anns3 = [], []
             for a0 in range(0, len(queries), 3):
@@ -463,7 +515,7 @@ def generate_dataset(
         "num_clips": opts.clips,
         "num_frames": frames_total,
         "num_queries": n_queries,
-        "queries_requested": opts.queries_per_clip * opts.clips,
+        "queries_requested": sum(p.num_queries for p in all_plans),
         "clips": clips_info,
     }
     # dataset.json is written last: its presence marks a finished dataset

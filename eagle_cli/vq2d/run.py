@@ -49,12 +49,19 @@ from eagle_cli.vq2d.queries import QuerySpec, iter_query_specs
 from eagle_cli.vq2d.records import config_hash, load_record, queries_dir, record_path
 from eagle_cli.vq2d.workers import (
     QueryWorker,
+    feature_store_for,
+    feature_tasks,
+    features_in_pool_worker,
     group_by_clip,
     init_pool_worker,
+    longest_first,
     make_localizer,
     run_clip_in_pool_worker,
     run_clip_task,
+    run_query_in_pool_worker,
 )
+
+FEATURE_CHUNK_BLOCKS = 8  # feature blocks per precompute task: 64 frames at 8 per block, a few seconds
 
 
 @dataclass
@@ -154,14 +161,15 @@ def predict_vq2d(
     todo = [s for s in run if load_record(record_path(out, s), chash, checked.inputs_hash[s.key]) is None]
     reused = len(run) - len(todo)
     t0 = time.perf_counter()
+    feature_cpu = 0.0
     try:
         if executor is not None and executor.is_ray:
             hashes = checked.inputs_hash
             frames_done = _run_queries_ray(todo, hashes, cfg, cache_dir, out, chash, str(ann_path),
                                            show_progress, executor)
         else:
-            frames_done = _run_queries(todo, cfg, cache_dir, out, chash, str(ann_path), show_progress,
-                                       stop_after)
+            frames_done, feature_cpu = _run_queries(todo, cfg, cache_dir, out, chash, str(ann_path),
+                                                    show_progress, stop_after)
     except KeyboardInterrupt:
         keys = checked.inputs_hash
         saved = sum(load_record(record_path(out, s), chash, keys[s.key]) is not None for s in run)
@@ -172,7 +180,7 @@ def predict_vq2d(
     seconds = time.perf_counter() - t0
     tracks: dict[str, dict[str, Any]] = {}
     todo_keys = {s.key for s in todo}
-    cpu = 0.0
+    cpu = feature_cpu  # the precompute of the shared feature store, then every computed query's own
     for s in run:
         rec = load_record(record_path(out, s), chash, checked.inputs_hash[s.key])
         if rec is None:
@@ -258,11 +266,24 @@ def _run_queries(
     source: str,
     show_progress: bool,
     stop_after: int | None,
-) -> int:
+) -> tuple[int, float]:
+    """Run `todo` in this process or a local pool; returns (frames processed, CPU seconds of the pool's
+    feature precompute). A clip's disk features are removed once its last query is done."""
     if not todo:
-        return 0
+        return 0, 0.0
     total_frames = sum(max(0, s.query_frame) for s in todo)
     frames_done = 0
+    feature_cpu = 0.0
+    store = feature_store_for(cfg, out)
+    left: dict[str, int] = {}
+    for s in todo:
+        left[s.clip_uid] = left.get(s.clip_uid, 0) + 1
+
+    def query_done(spec_clip: str) -> None:
+        left[spec_clip] -= 1
+        if left[spec_clip] == 0 and store is not None:
+            store.remove_clip(spec_clip)
+
     t0 = time.perf_counter()
     with _progress_bar(show_progress) as bar:
         qtask = bar.add_task("queries", total=len(todo), rate="")
@@ -283,6 +304,7 @@ def _run_queries(
                     raise KeyboardInterrupt(f"simulated crash after {k} queries")
                 worker.run(spec, on_frames)
                 bar.update(qtask, advance=1)
+                query_done(spec.clip_uid)
         else:
 
             make_localizer(cfg)  # fail here, with a clear error, rather than in every worker's initializer
@@ -293,13 +315,34 @@ def _run_queries(
                 initializer=init_pool_worker,
                 initargs=(cfg.model_dump_json(), str(cache_dir), str(out), chash, source),
             ) as pool:
-                futures = [pool.submit(run_clip_in_pool_worker, g) for g in group_by_clip(todo)]
+                futures: dict[Any, str | None] = {}  # future -> its query's clip (None: not one query)
+                chunk_blocks: dict[Any, int] = {}  # feature-chunk future -> its number of blocks
+                block = max(1, int(cfg.schedule.batch_frames))
+                if store is None:
+                    for g in group_by_clip(todo):
+                        futures[pool.submit(run_clip_in_pool_worker, g)] = None
+                else:
+                    btask = bar.add_task("features", total=0, rate="")
+                    for g in group_by_clip(todo):  # FIFO: a clip's features, then its queries
+                        for uid, blocks in feature_tasks(g, block, FEATURE_CHUNK_BLOCKS):
+                            fut = pool.submit(features_in_pool_worker, uid, blocks)
+                            futures[fut], chunk_blocks[fut] = None, len(blocks)
+                            bar.update(btask, total=(bar.tasks[btask].total or 0) + len(blocks))
+                        for s in longest_first(g):
+                            futures[pool.submit(run_query_in_pool_worker, s)] = s.clip_uid
                 try:
                     for fut in as_completed(futures):
-                        done = fut.result()
-                        on_frames(sum(n for _, n, _ in done))
-                        bar.update(qtask, advance=len(done))
+                        res = fut.result()
+                        if fut in chunk_blocks:  # a feature chunk: (frames computed, CPU seconds)
+                            feature_cpu += res[1]
+                            bar.update(btask, advance=chunk_blocks[fut])
+                            continue
+                        on_frames(sum(n for _, n, _ in res))
+                        bar.update(qtask, advance=len(res))
+                        clip = futures[fut]
+                        if clip is not None:
+                            query_done(clip)
                 except BaseException:  # Ctrl-C or a failed query: do not run the queued rest first
-                    abort_pool(pool, futures)
+                    abort_pool(pool, list(futures))
                     raise
-    return frames_done
+    return frames_done, feature_cpu
