@@ -35,6 +35,9 @@ VARIANTS: dict[str, list[str]] = {
     "eagle_forward_scan": ["schedule.scan=forward"],
     # the crop's features matched over each whole frame as the presence curve, the calibrated window rule
     "eagle_presence": ["fusion.presence=query_match", "postprocess.rule=presence"],
+    # the same with the early stop of the backward scan (schedule.early_stop)
+    "eagle_presence_early": ["fusion.presence=query_match", "postprocess.rule=presence",
+                             "schedule.early_stop=true"],
     "no_amm_memory": ["amm.enabled=false"],
     "no_glm_memory": ["glm.enabled=false"],
     "amm_query_fifo": ["amm.query_permanent=false"],
@@ -73,6 +76,8 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "no_crop_exclusion": ("eagle", "scores", ["postprocess.crop_exclusion=-1"]),
     "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
 }
+# variants paired against another than EAGLE's default (what the one switch changes)
+PAIRED_WITH = {"eagle_presence_early": "eagle_presence"}
 QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
@@ -440,7 +445,7 @@ def run(
                 rows += frame_truth_rows(ds / "vq_val.json", out, truth, name, base)
             for stage, ms in sorted(stages.items()):
                 rows.append({**base, "metric": f"{name}.ms_per_frame.{stage}", "value": ms, "unit": "ms"})
-            ref_name = "eagle_trained" if name in TRAINED_VARIANTS else "eagle"
+            ref_name = PAIRED_WITH.get(name, "eagle_trained" if name in TRAINED_VARIANTS else "eagle")
             ref = tmp / "pred" / f"{ref_name}.json"
             if name != ref_name and ref.is_file():
                 rows += paired_rows(ds / "vq_val.json", ref, out, name, ref_name)

@@ -293,6 +293,21 @@ class ScheduleConfig(_Section):
         10, ge=1, description="global s_conf = mean s_conf of the last N processed frames"
     )
     batch_frames: int = Field(8, ge=1, description="frames per backbone batch")
+    early_stop: bool = Field(
+        False, description="end a backward scan once the calibrated presence (fusion.presence=query_match, "
+        "postprocess.rule=presence) holds a window reaching early_stop_presence with early_stop_absent "
+        "absent-looking frames before it (VQ2D asks only for the last occurrence; vq2d/postprocess.py)"
+    )
+    early_stop_presence: float = Field(
+        0.9, gt=0, lt=1, description="early_stop: the most recent window's peak P(present) at least this"
+    )
+    early_stop_absent: int = Field(
+        50, ge=1, description="early_stop: and this many absent-looking frames scanned right before it"
+    )
+    early_stop_min_frames: int = Field(
+        150, ge=1, description="early_stop: never before this many frames are scanned (the calibration "
+        "splits the query's own curve, which needs both classes)"
+    )
 
 
 class PostprocessConfig(_Section):

@@ -62,6 +62,8 @@ from eagle_cli.model.query_match import QueryMatcher, pick_confident_frames, sel
 from eagle_cli.model.verify import crop_patch, verify_detection
 
 MaskFn = Callable[[np.ndarray, np.ndarray, object], np.ndarray]
+# (frames scanned so far in scan order, their presence values) -> True to end the scan there
+StopFn = Callable[[list[int], np.ndarray], bool]
 
 
 def is_update_frame(k: int, dense_frames: int, sparse_every: int) -> bool:
@@ -469,11 +471,15 @@ class EagleLocalizer:
         return True
 
     # -- whole query -------------------------------------------------------------------------
-    def localize(self, query: QueryInput, progress: ProgressFn | None = None) -> LocalizationResult:
+    def localize(
+        self, query: QueryInput, progress: ProgressFn | None = None, stop: StopFn | None = None
+    ) -> LocalizationResult:
         """Scan the search window; a scan with no detection in any frame (the calibrated GLM map
         never cleared `glm.response_floor`) is run once more with `glm.rescan_floor`
-        (timings["rescan"] = 1, timings["total"] covers both scans)."""
-        res = self._scan(query, progress)
+        (timings["rescan"] = 1, timings["total"] covers both scans). `stop` (with a presence curve only)
+        is asked after each batch whether the scan may end there (`schedule.early_stop`); the result then
+        holds the frames scanned (timings["early_stop"] = 1)."""
+        res = self._scan(query, progress, stop)
         glm_cfg = self.cfg.glm
         res.timings["rescan"] = 0.0
         found_any = bool(np.isfinite(res.boxes).any())
@@ -484,14 +490,15 @@ class EagleLocalizer:
             update={"glm": glm_cfg.model_copy(update={"response_floor": glm_cfg.rescan_floor})}
         )
         try:
-            again = self._scan(query, None)  # the frames were already counted in the progress
+            again = self._scan(query, None, stop)  # the frames were already counted in the progress
         finally:
             self.cfg = base
         again.timings["rescan"] = 1.0
         again.timings["total"] += res.timings["total"]
         return again
 
-    def _scan(self, query: QueryInput, progress: ProgressFn | None) -> LocalizationResult:
+    def _scan(self, query: QueryInput, progress: ProgressFn | None, stop: StopFn | None = None
+              ) -> LocalizationResult:
         cfg = self.cfg
         timings: dict[str, float] = {}
         self.update_times = {"amm": 0.0, "glm": 0.0}
@@ -550,6 +557,15 @@ class EagleLocalizer:
             start += len(idx)
             if progress is not None:
                 progress(len(idx))
+            if stop is not None and presence is not None and stop(order[:start], presence[:start]):
+                break
+        timings["early_stop"] = float(start < n)
+        if start < n:  # stopped early: keep the frames scanned
+            n, order = start, order[:start]
+            boxes, centers, presence_boxes = boxes[:n], centers[:n], presence_boxes[:n]
+            scores, s_conf, verify, p_av, p_lam, p_max = (a[:n] for a in (scores, s_conf, verify, p_av, p_lam,
+                                                                          p_max))
+            presence = None if presence is None else presence[:n]
         if matcher is not None and presence is not None and cfg.fusion.presence_self_templates > 0:
             tp = time.process_time()
             presence = self.self_template_presence(query, order, presence, presence_boxes)

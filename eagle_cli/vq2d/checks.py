@@ -105,6 +105,20 @@ def check_queries(specs: list[Any], cache_dir: Path, source: str, chash: str) ->
     return out
 
 
+def check_early_stop(cfg: EagleConfig) -> None:
+    """InputError when `schedule.early_stop` is on without what it reads: EAGLE's backward scan with the
+    presence curve and the calibrated window rule."""
+    if not cfg.schedule.early_stop:
+        return
+    need = {"method": ("eagle", cfg.method), "fusion.presence": ("query_match", cfg.fusion.presence),
+            "postprocess.rule": ("presence", cfg.postprocess.rule), "schedule.scan": ("backward",
+                                                                                       cfg.schedule.scan)}
+    problems = [Problem("config", key, want, str(got)) for key, (want, got) in need.items() if want != got]
+    if problems:
+        raise InputError("schedule.early_stop=true reads the calibrated presence of a backward scan",
+                         problems)
+
+
 def check_weight_files(cfg: EagleConfig) -> None:
     """DependencyError, before anything is written, when a SAM or fusion weight file the config names is
     missing (the backbone's files: `check_backbone_files`)."""

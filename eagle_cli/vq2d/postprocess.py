@@ -29,12 +29,13 @@ P(present) and the window is the most recent run of present-looking frames, neve
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from scipy.ndimage import median_filter
 
-from eagle_cli.config import PostprocessConfig
+from eagle_cli.config import PostprocessConfig, ScheduleConfig
 from eagle_cli.vq2d.challenge import boxes_to_challenge_ints
 from eagle_cli.vq2d.queries import QuerySpec, crop_frame_of
 
@@ -211,6 +212,23 @@ def present_runs(present: np.ndarray, frames: np.ndarray, gap: int) -> list[tupl
     return [(a, b) for a, b in runs]
 
 
+def presence_runs(
+    smoothed: np.ndarray, frames: np.ndarray, cfg: PostprocessConfig, crop_frame: int | None = None
+) -> tuple[np.ndarray, list[tuple[int, int]], dict[str, float]]:
+    """(n,) smoothed scores before the query frame, (n,) their frame numbers -> (P(present) (n,), the
+    occurrences as inclusive index runs in time order, the split): frames with P >= presence_extend look
+    present; runs of them separated by at most `absent_gap` absent-looking frames are one occurrence, kept
+    when one of its frames reaches presence_threshold (hysteresis: a weak frame extends an occurrence,
+    never starts one)."""
+    p, split = presence_probability(smoothed, frames, cfg, crop_frame)
+    low = min(cfg.presence_extend, cfg.presence_threshold)
+    runs = [
+        (a, b) for a, b in present_runs(p >= low, frames, cfg.absent_gap)
+        if float(p[a : b + 1].max()) >= cfg.presence_threshold
+    ]
+    return p, runs, split
+
+
 def select_presence_window(
     frames: np.ndarray,
     scores: np.ndarray,
@@ -221,23 +239,15 @@ def select_presence_window(
     """`postprocess.rule = presence`: the most recent occurrence that looks present.
 
     Same inputs and outputs as `select_response_window`. The median-filtered curve is calibrated to
-    P(present) (`presence_probability`); frames with P >= presence_extend look present; runs of them
-    separated by at most `absent_gap` absent-looking frames are one occurrence, kept when one of its
-    frames reaches presence_threshold (hysteresis: a weak frame extends an occurrence, never starts one);
-    the window is the most recent occurrence (a later weak occurrence beats an earlier strong one once it
-    passes the threshold),
+    P(present) (`presence_probability`) and cut into occurrences (`presence_runs`); the window is the most
+    recent occurrence (a later weak occurrence beats an earlier strong one once it passes the threshold),
     so it never spans more than `absent_gap` absent-looking frames. The query score is the window's mean
     P, comparable across queries. No frame passes: the single most likely frame ("none_present")."""
     frames, n, s, smoothed, info = smooth_before_query(frames, scores, cfg, query_frame)
     if info["fallback"] is not None:
         return 0, -1, 0.0, smoothed, info
-    p, split = presence_probability(s, frames[:n], cfg, crop_frame)
+    p, runs, split = presence_runs(s, frames[:n], cfg, crop_frame)
     info.update(split)
-    low = min(cfg.presence_extend, cfg.presence_threshold)
-    runs = [
-        (a, b) for a, b in present_runs(p >= low, frames[:n], cfg.absent_gap)
-        if float(p[a : b + 1].max()) >= cfg.presence_threshold
-    ]
     if runs:
         lo, hi = runs[-1]
     else:
@@ -246,6 +256,53 @@ def select_presence_window(
     info["peak_idx"] = lo + int(np.argmax(p[lo : hi + 1]))
     info["surviving_peaks"] = [int(b) for _, b in runs]
     return lo, hi, float(np.mean(p[lo : hi + 1])), smoothed, info
+
+
+def early_stop_reached(
+    frames: np.ndarray,
+    scores: np.ndarray,
+    cfg: PostprocessConfig,
+    sch: ScheduleConfig,
+    query_frame: int,
+    crop_frame: int | None = None,
+) -> bool:
+    """Whether a backward scan may end (`schedule.early_stop`): frames (n,) ascending, the frames scanned
+    so far ([f0, query_frame)), scores (n,) their presence. True when at least `early_stop_min_frames` are
+    scanned, the most recent occurrence on the partial curve (`presence_runs`, the window rule=presence
+    would pick) peaks at P >= `early_stop_presence`, and the `early_stop_absent` frames right before it all
+    look absent (P < presence_extend): earlier frames can then only add earlier occurrences, which the
+    rule does not pick."""
+    if len(frames) < sch.early_stop_min_frames:
+        return False
+    frames, n, s, _, info = smooth_before_query(frames, scores, cfg, query_frame)
+    if info["fallback"] is not None or n < sch.early_stop_min_frames:
+        return False
+    p, runs, _ = presence_runs(s, frames[:n], cfg, crop_frame)
+    if not runs:
+        return False
+    a, b = runs[-1]
+    if float(p[a : b + 1].max()) < sch.early_stop_presence or a < sch.early_stop_absent:
+        return False
+    before = p[a - sch.early_stop_absent : a]
+    return bool((before < min(cfg.presence_extend, cfg.presence_threshold)).all())
+
+
+def early_stop_fn(
+    cfg: PostprocessConfig, sch: ScheduleConfig, spec: QuerySpec
+) -> Callable[[list[int], np.ndarray], bool] | None:
+    """The localizer's stop test for one query (`early_stop_reached` on the frames scanned so far, handed
+    over in scan order), or None when `schedule.early_stop` is off."""
+    if not sch.early_stop:
+        return None
+    crop = crop_frame_of(spec)
+
+    def stop(order: list[int], values: np.ndarray) -> bool:
+        fr = np.asarray(order, dtype=np.int64)
+        k = np.argsort(fr, kind="stable")
+        return early_stop_reached(fr[k], np.asarray(values, dtype=np.float64)[k], cfg, sch, spec.query_frame,
+                                  crop)
+
+    return stop
 
 
 def fill_window_boxes(

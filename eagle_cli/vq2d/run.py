@@ -44,7 +44,7 @@ from eagle_cli.utils.io import atomic_write_json, read_json, refuse_overwrite
 from eagle_cli.utils.pools import abort_pool
 from eagle_cli.utils.threads import set_torch_threads
 from eagle_cli.vq2d.challenge import build_predictions
-from eagle_cli.vq2d.checks import check_queries, check_weight_files
+from eagle_cli.vq2d.checks import check_early_stop, check_queries, check_weight_files
 from eagle_cli.vq2d.queries import QuerySpec, iter_query_specs
 from eagle_cli.vq2d.records import config_hash, load_record, queries_dir, record_path
 from eagle_cli.vq2d.workers import (
@@ -125,6 +125,7 @@ def predict_vq2d(
         + inputs.check_output("--out", out, "file")
     )
     refuse_overwrite(written, overwrite)
+    check_early_stop(cfg)
     if cfg.method == "eagle" or cfg.template.features == "backbone":
         from eagle_cli.model.backbones import check_backbone_files
 
@@ -295,6 +296,13 @@ def _run_queries(
             rate = frames_done / max(time.perf_counter() - t0, 1e-9)
             bar.update(ftask, advance=n, rate=f"{rate:.1f} frames/s")
 
+        window = {s.key: max(0, s.query_frame) for s in todo}
+
+        def unscanned(done: list[tuple[str, int, float]]) -> None:  # early stop: the bar's total shrinks
+            skipped = sum(window[k] - n for k, n, _ in done)
+            if skipped > 0:
+                bar.update(ftask, total=bar.tasks[ftask].total - skipped)
+
         workers = max(1, int(cfg.runner.workers))
         if workers == 1:
             set_torch_threads(cfg.runner.torch_threads)
@@ -302,7 +310,7 @@ def _run_queries(
             for k, spec in enumerate(todo):
                 if stop_after is not None and k >= stop_after:
                     raise KeyboardInterrupt(f"simulated crash after {k} queries")
-                worker.run(spec, on_frames)
+                unscanned([worker.run(spec, on_frames)])
                 bar.update(qtask, advance=1)
                 query_done(spec.clip_uid)
         else:
@@ -338,6 +346,7 @@ def _run_queries(
                             bar.update(btask, advance=chunk_blocks[fut])
                             continue
                         on_frames(sum(n for _, n, _ in res))
+                        unscanned(res)
                         bar.update(qtask, advance=len(res))
                         clip = futures[fut]
                         if clip is not None:

@@ -24,6 +24,7 @@ from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.scale.executor import fault_point
 from eagle_cli.utils.io import atomic_write_json
 from eagle_cli.utils.pools import ignore_sigint
+from eagle_cli.vq2d.postprocess import early_stop_fn
 from eagle_cli.vq2d.queries import QuerySpec, build_query
 from eagle_cli.vq2d.records import INPUTS_FIELD, load_record, make_record, query_inputs_hash, record_path
 
@@ -89,7 +90,11 @@ class QueryWorker:
         cache = self._open(spec.clip_uid)
         query = build_query(spec, cache, self.source)
         t_setup = time.process_time() - c0
-        res = self.localizer.localize(query, progress)
+        stop = early_stop_fn(self.cfg.postprocess, self.cfg.schedule, spec)
+        if stop is None:
+            res = self.localizer.localize(query, progress)
+        else:  # config checks admit early_stop with EAGLE's backward scan only (vq2d/checks.py)
+            res = self.localizer.localize(query, progress, stop=stop)  # type: ignore[call-arg]
         rec = make_record(
             spec,
             res,

@@ -280,23 +280,26 @@ class LocalisationModel:
         assert self.c is not None, "set_query first"
         b, _, hn, wn = feats.shape
         maps, peaks, rhos = [], [], []
+        done: dict[float, tuple[torch.Tensor, torch.Tensor]] = {}
         for rho in self.cfg.scales if scales is None else scales:
             # cap the map size (small targets): the response is then computed slightly coarser
             factor = min(self.query_factor * rho, max(self.cfg.max_factor, self.query_factor))
-            fr, fy, fx = resample_features(feats, factor)
             rhos.append(factor / self.query_factor)
-            h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
-            ho, wo = h.shape[-2:]
-            off = filter_output_offset(self.k, self.p)
-            # native cell centres -> output indices of the resampled map
-            iy = (torch.arange(hn, dtype=feats.dtype) + 0.5) * fy - off
-            ix = (torch.arange(wn, dtype=feats.dtype) + 0.5) * fx - off
-            gy = 2 * iy / max(ho - 1, 1) - 1
-            gx = 2 * ix / max(wo - 1, 1) - 1
-            grid = torch.stack(torch.meshgrid(gy, gx, indexing="ij")[::-1], dim=-1)
-            native = F.grid_sample(h, grid[None].expand(b, -1, -1, -1), align_corners=True)[:, 0]
-            maps.append(native)
-            peaks.append(h.flatten(1).max(dim=1).values)
+            if factor not in done:  # capped scales share one factor: the same map, computed once
+                fr, fy, fx = resample_features(feats, factor)
+                h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
+                ho, wo = h.shape[-2:]
+                off = filter_output_offset(self.k, self.p)
+                # native cell centres -> output indices of the resampled map
+                iy = (torch.arange(hn, dtype=feats.dtype) + 0.5) * fy - off
+                ix = (torch.arange(wn, dtype=feats.dtype) + 0.5) * fx - off
+                gy = 2 * iy / max(ho - 1, 1) - 1
+                gx = 2 * ix / max(wo - 1, 1) - 1
+                grid = torch.stack(torch.meshgrid(gy, gx, indexing="ij")[::-1], dim=-1)
+                native = F.grid_sample(h, grid[None].expand(b, -1, -1, -1), align_corners=True)[:, 0]
+                done[factor] = (native, h.flatten(1).max(dim=1).values)
+            maps.append(done[factor][0])
+            peaks.append(done[factor][1])
         all_maps = torch.stack(maps, 1)  # (B, nS, H, W)
         all_peaks = torch.stack(peaks, 1)  # (B, nS)
         best = all_peaks.argmax(dim=1)

@@ -1,0 +1,275 @@
+"""Long clips (a benchmark, not a test): `eagle predict vq2d` on Ego4D-shaped synthetic clips.
+
+The set is `eagle synth --profile ego4d` (600-2,400 frames, 3-6 query sets per clip, small objects seen
+several times; docs/synth.md), rendered at 640x360 and letterboxed to 448 like every bench. Runs, each in
+a fresh process tree whose per-process peak RSS is sampled:
+
+- `before`: one clip per worker, features in a per-process LRU of 2 GB (how `--workers 2` ran before the
+  disk feature store);
+- `store`: the default, the disk feature store shared by all workers, queries spread over them;
+- `store_w1`: the same with one worker, whose prediction file must be byte-identical to `store`'s.
+
+Also, one clip each of 600, 1,200 and 2,400 frames (3-6 query sets) with the default: the peak RSS per
+worker and the cost per frame step, so that a cost growing with clip length shows. Per-stage CPU costs
+come from the per-query records, the backbone's from the feature precompute (docs/benchmarks.md turns
+them into a cost model).
+
+Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early] [--json F]
+(`make bench-long` = bench/run_all.py --only long: the table, and bench/results/long.json)
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+BENCH = "long"
+SEED = 31
+CLIPS = 6
+RESOLUTION = "640x360"
+SCALING_FRAMES = (600, 1200, 2400)
+BEFORE = ["--set", "runner.feature_store=memory", "--set", "runner.feature_cache_mb=2048"]
+
+
+def eagle(args: list[str]) -> list[str]:
+    return [sys.executable, "-c", "import sys; from eagle_cli.cli.main import run_cli; "
+            "sys.exit(run_cli(sys.argv[1:]))", *args]
+
+
+def _sample_tree(pid: int, peaks: dict[int, int], stop: threading.Event) -> None:
+    import psutil
+
+    try:
+        root = psutil.Process(pid)
+    except psutil.Error:
+        return
+    while not stop.is_set():
+        try:
+            procs = [root, *root.children(recursive=True)]
+        except psutil.Error:
+            return
+        for p in procs:
+            with contextlib.suppress(psutil.Error):  # a worker that just ended
+                peaks[p.pid] = max(peaks.get(p.pid, 0), p.memory_info().rss)
+        stop.wait(0.2)
+
+
+def run_tree(args: list[str]) -> dict:
+    """`eagle ARGS` in a fresh process tree: wall seconds, stdout, the peak RSS of its largest process."""
+    peaks: dict[int, int] = {}
+    stop = threading.Event()
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(eagle(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=HERE.parent)
+    th = threading.Thread(target=_sample_tree, args=(proc.pid, peaks, stop), daemon=True)
+    th.start()
+    out, err = proc.communicate()
+    wall = time.perf_counter() - t0
+    stop.set()
+    th.join()
+    if proc.returncode != 0:
+        raise RuntimeError(f"eagle {' '.join(args)} failed ({proc.returncode}):\n{err[-3000:]}")
+    rss = sorted(peaks.values(), reverse=True)
+    return {"wall_s": wall, "stdout": out.strip(), "peak_rss_mib": rss[0] / 2**20 if rss else 0.0,
+            "processes": len(rss)}
+
+
+def make_set(root: Path, name: str, clips: int, frames: str | None, seed: int) -> Path:
+    """An ego4d-profile synth set under root/name with its frame cache (reused when both are there)."""
+    ds = root / name
+    if (ds / "dataset.json").is_file() and (ds / "cache").is_dir():
+        return ds
+    args = ["synth", "--out", str(ds), "--profile", "ego4d", "--clips", str(clips), "--seed", str(seed),
+            "--resolution", RESOLUTION, "--overwrite"]
+    if frames is not None:
+        args += ["--frames", frames]
+    r = run_tree(args)
+    print(f"{name}: {r['stdout'].splitlines()[-1]} ({r['wall_s']:.0f} s)", file=sys.stderr)
+    shutil.rmtree(ds / "cache", ignore_errors=True)
+    run_tree(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
+              "--out", str(ds / "cache"), "--quiet"])
+    return ds
+
+
+def predict(ds: Path, out: Path, workers: int, extra: list[str]) -> dict:
+    r = run_tree(["predict", "vq2d", "--annotations", str(ds / "vq_val.json"), "--cache", str(ds / "cache"),
+                  "--out", str(out), "--workers", str(workers), "--quiet", *extra])
+    m = re.search(r"(\d+) frames in ([\d.]+) s \(([\d.]+) frames/s wall, ([\d.]+) per CPU-second\)",
+                  r["stdout"])
+    assert m, r["stdout"]
+    frames, cpu_rate = int(m.group(1)), float(m.group(4))
+    recs = [json.loads(p.read_text()) for p in sorted(Path(f"{out}.queries").rglob("*.json"))]
+    rec_cpu = sum(float(x["timings"]["total_cpu"]) for x in recs)
+    stages: dict[str, float] = {}
+    for x in recs:
+        for k, v in x["timings"].items():
+            if k in ("read", "backbone", "init", "presence", "amm", "glm", "fusion", "mask_box", "verify",
+                     "update", "postprocess"):
+                stages[k] = stages.get(k, 0.0) + float(v)
+    total_cpu = frames / cpu_rate if cpu_rate > 0 else 0.0
+    from eval.vq2d import evaluate_vq2d
+
+    gt = json.loads((ds / "vq_val.json").read_text())
+    report = evaluate_vq2d(gt, json.loads(out.read_text()))
+    metrics = {k: float(report.metrics[k]) for k in ("tAP_25", "stAP_25", "recovery", "success")}
+    return {
+        "frame_steps": frames, "queries": len(recs), "wall_s": r["wall_s"],
+        "frames_per_wall_s": frames / r["wall_s"], "frames_per_cpu_s": cpu_rate, "cpu_s": total_cpu,
+        "precompute_cpu_s": max(0.0, total_cpu - rec_cpu),
+        "stage_ms_per_frame_step": {k: 1000 * v / max(1, frames) for k, v in sorted(stages.items())},
+        "peak_rss_mib": r["peak_rss_mib"], "processes": r["processes"],
+        "metrics": metrics,
+    }
+
+
+def unique_frames(ds: Path) -> int:
+    """Frames the backbone must see: per clip, the 8-frame blocks covering [0, largest query frame)."""
+    gt = json.loads((ds / "vq_val.json").read_text())
+    meta = json.loads((ds / "dataset.json").read_text())
+    n_of = {c["clip_uid"]: c["num_frames"] for c in meta["clips"]}
+    total = 0
+    for v in gt["videos"]:
+        for c in v["clips"]:
+            top = max((int(q["query_frame"]) for a in c["annotations"] for q in a["query_sets"].values()),
+                      default=0)
+            total += min(n_of.get(c["clip_uid"], top), -(-top // 8) * 8)
+    return total
+
+
+EGO4D_VAL_QUERIES = 4500  # the issue's figure for the Ego4D VQ2D val split
+PRESENCE = ["--set", "fusion.presence=query_match", "--set", "postprocess.rule=presence"]
+EARLY = [*PRESENCE, "--set", "schedule.early_stop=true"]
+
+
+def _fresh(out: Path) -> Path:
+    """`out` with no records or features left by an earlier (interrupted) run, which it would reuse."""
+    out.unlink(missing_ok=True)
+    for suffix in (".queries", ".features"):
+        shutil.rmtree(f"{out}{suffix}", ignore_errors=True)
+    return out
+
+
+def _metric_rows(set_name: str, run_name: str, res: dict, extra: dict) -> list[dict]:
+    base = {"bench": BENCH, "set": set_name, "run": run_name, **extra}
+    rows = [{**base, "metric": k, "value": float(res[k])} for k in
+            ("frames_per_wall_s", "frames_per_cpu_s", "peak_rss_mib", "frame_steps", "wall_s", "cpu_s",
+             "precompute_cpu_s")]
+    rows += [{**base, "metric": k, "value": v} for k, v in res["metrics"].items()]
+    stages = res["stage_ms_per_frame_step"]
+    rows += [{**base, "metric": f"stage_ms.{k}", "value": v} for k, v in stages.items()]
+    return rows
+
+
+def cost_model(res: dict, unique: int, queries: int, workers: int) -> list[dict]:
+    """Per-frame CPU costs of the default run and the wall time of an Ego4D-val-sized run from them."""
+    steps = res["frame_steps"]
+    backbone_ms = 1000 * res["precompute_cpu_s"] / max(1, unique)  # once per clip frame
+    step_ms = 1000 * (res["cpu_s"] - res["precompute_cpu_s"]) / max(1, steps)  # per query per frame
+    efficiency = res["cpu_s"] / max(1e-9, res["wall_s"]) / workers  # busy share of the workers' cores
+    steps_q, unique_q = steps / max(1, queries), unique / max(1, queries)
+    cpu_q = (steps_q * step_ms + unique_q * backbone_ms) / 1000
+    rows = [("backbone_ms_per_clip_frame", backbone_ms), ("step_ms_per_frame_step", step_ms),
+            ("worker_efficiency", efficiency), ("frame_steps_per_query", steps_q),
+            ("clip_frames_per_query", unique_q), ("cpu_s_per_query", cpu_q)]
+    for w in (workers, 8, 16):
+        rows.append((f"ego4d_val_hours.cpu.w{w}", EGO4D_VAL_QUERIES * cpu_q / (w * efficiency) / 3600))
+        # a GPU running the backbone (unmeasured): the per-step work stays on the CPU workers
+        rows.append((f"ego4d_val_hours.gpu_backbone.w{w}",
+                     EGO4D_VAL_QUERIES * steps_q * step_ms / 1000 / (w * efficiency) / 3600))
+    return [{"bench": BENCH, "set": "ego4d", "run": "store", "metric": k, "value": float(v)} for k, v in rows]
+
+
+def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = ("speed", "scaling", "early")
+        ) -> list[dict]:
+    rows: list[dict] = []
+    tmp_ctx = tempfile.TemporaryDirectory(prefix="bench_long_")
+    root = Path(tmp_ctx.name) if keep is None else keep
+    root.mkdir(parents=True, exist_ok=True)
+
+    def report(name: str, res: dict) -> None:
+        print(f"{name:14s} {res['frame_steps']} frame steps: {res['frames_per_wall_s']:.1f} frames/s wall, "
+              f"{res['frames_per_cpu_s']:.1f} per CPU-s, peak RSS {res['peak_rss_mib']:.0f} MiB, "
+              + ", ".join(f"{k} {v:.3f}" for k, v in res["metrics"].items()), file=sys.stderr)
+
+    try:
+        if "speed" in parts:
+            clips, frames = (2, "600-900") if quick else (CLIPS, None)
+            ds = make_set(root, "ego4d", clips, frames, SEED)
+            meta = json.loads((ds / "dataset.json").read_text())
+            kw = {"clips": clips, "clip_frames": [c["num_frames"] for c in meta["clips"]],
+                  "queries": meta["num_queries"], "unique_frames": unique_frames(ds), "seed": SEED}
+            runs, results = {}, {}
+            for name, workers, extra in (("before", 2, BEFORE), ("store", 2, []), ("store_w1", 1, [])):
+                out = _fresh(root / f"pred_{name}.json")
+                res = predict(ds, out, workers, extra)
+                runs[name], results[name] = out.read_bytes(), res
+                rows += _metric_rows("ego4d", name, res, {**kw, "workers": workers})
+                report(name, res)
+            checks = {"identical_1_and_2_workers": runs["store"] == runs["store_w1"],
+                      "identical_to_before": runs["store"] == runs["before"],
+                      "speedup_wall_vs_before": results["store"]["frames_per_wall_s"]
+                      / results["before"]["frames_per_wall_s"]}
+            rows += [{"bench": BENCH, "set": "ego4d", "metric": k, "value": float(v)}
+                     for k, v in checks.items()]
+            rows += cost_model(results["store"], kw["unique_frames"], kw["queries"], 2)
+            print(checks, file=sys.stderr)
+        if "scaling" in parts:
+            for n in (SCALING_FRAMES[:1] if quick else SCALING_FRAMES):
+                one = make_set(root, f"len{n}", 1, str(n), SEED + n)
+                m1 = json.loads((one / "dataset.json").read_text())
+                res = predict(one, _fresh(root / f"pred_len{n}.json"), 2, [])
+                kw1 = {"clip_frames": [n], "queries": m1["num_queries"], "unique_frames": unique_frames(one),
+                       "workers": 2}
+                rows += _metric_rows(f"len{n}", "store", res, kw1)
+                rows.append({"bench": BENCH, "set": f"len{n}", "run": "store",
+                             "metric": "cpu_ms_per_frame_step",
+                             "value": 1000 * res["cpu_s"] / max(1, res["frame_steps"]), **kw1})
+                report(f"len{n}", res)
+        if "early" in parts:  # the presence rule with and without the early stop, on long clips
+            ds = make_set(root, "ego4d_early", 1 if quick else 2, "600-900" if quick else None, SEED + 1)
+            meta = json.loads((ds / "dataset.json").read_text())
+            kw = {"clip_frames": [c["num_frames"] for c in meta["clips"]], "queries": meta["num_queries"],
+                  "workers": 2}
+            for name, extra in (("presence", PRESENCE), ("presence_early_stop", EARLY)):
+                res = predict(ds, _fresh(root / f"pred_{name}.json"), 2, extra)
+                rows += _metric_rows("ego4d_early", name, res, kw)
+                report(name, res)
+    finally:
+        if keep is None:
+            tmp_ctx.cleanup()
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--keep", type=Path, default=None, help="work folder kept (and reused by a rerun)")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--parts", default="speed,scaling,early", help="comma list of speed, scaling, early")
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    rows = run(a.quick, a.keep, tuple(a.parts.split(",")))
+    if a.json:
+        from run_all import machine
+
+        from eagle_cli.utils.io import atomic_write_json
+
+        atomic_write_json(a.json, {"bench": BENCH, "machine": machine(), "wall_s": time.perf_counter() - t0,
+                                   "rows": rows, "date": time.strftime("%Y-%m-%d")}, indent=1)
+
+
+if __name__ == "__main__":
+    main()
