@@ -4,6 +4,7 @@ checked on hand-built probability maps whose areas are worked out by hand."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from eagle_cli.model.fusion import mask_from_probability
 
@@ -44,3 +45,46 @@ def test_window_of_a_candidate_is_centred_on_its_own_peak() -> None:
     )
     # around the candidate's pixel centre (80.5, 20.5): cols 70..90, rows 0..40 (clipped at the top)
     assert out.box.tolist() == [70.0, 0.0, 91.0, 41.0]
+
+
+def _reference_mask(prob: np.ndarray, t: float, glm_box, peak_yx) -> tuple[np.ndarray, np.ndarray]:
+    """The mask rule worked out with scipy's labelling on the whole frame: the 8-connected component of
+    prob > t at the peak (the candidate's pixel, else the strongest foreground pixel) plus every
+    component whose bounding box overlaps the GLM box; its box [x0, y0, x1 + 1, y1 + 1]."""
+    from scipy import ndimage
+
+    labels, n = ndimage.label(prob > t, structure=np.ones((3, 3)))
+    if peak_yx is not None and labels[peak_yx]:
+        keep = {labels[peak_yx]}
+    else:
+        keep = {labels.flat[int(np.argmax(np.where(labels > 0, prob, -1.0)))]}
+    for lab, sl in enumerate(ndimage.find_objects(labels), start=1):
+        ys, xs = sl
+        if xs.start < glm_box[2] and xs.stop > glm_box[0] and ys.start < glm_box[3] and ys.stop > glm_box[1]:
+            keep.add(lab)
+    mask = np.isin(labels, sorted(keep))
+    ys, xs = np.nonzero(mask)
+    return mask, np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
+
+
+def test_mask_components_match_whole_frame_labelling_on_random_blobs() -> None:
+    # components are labelled inside the box of the foreground pixels only: the result must not change
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        prob = np.zeros((96, 128), np.float32)
+        for _ in range(rng.integers(1, 6)):  # a few blobs of random size, place and strength
+            cy, cx = rng.integers(0, 96), rng.integers(0, 128)
+            yy, xx = np.mgrid[:96, :128]
+            sig = rng.uniform(2, 9)
+            blob = np.exp(-((yy - cy) ** 2 + (xx - cx) ** 2) / sig**2)
+            prob = np.maximum(prob, rng.uniform(0.3, 1.0) * blob)
+        prob += rng.uniform(0, 0.05, prob.shape).astype(np.float32)
+        glm_box = np.array([rng.uniform(0, 100), rng.uniform(0, 70), 0, 0])
+        glm_box[2:] = glm_box[:2] + rng.uniform(5, 30, 2)
+        peak = None if trial % 2 else (int(rng.integers(0, 96)), int(rng.integers(0, 128)))
+        got = mask_from_probability(prob, 0.25, 0.5, glm_box, peak_yx=peak)
+        ref_mask, ref_box = _reference_mask(prob, 0.25, glm_box, peak)
+        assert got.mask.shape == prob.shape and np.array_equal(got.mask, ref_mask), trial
+        assert np.array_equal(got.box, ref_box)
+        ys, xs = np.nonzero(ref_mask)
+        assert got.p_av == pytest.approx(float(prob[ys, xs].mean()), rel=1e-6)

@@ -74,3 +74,31 @@ def test_glm_localises_planted_target_in_new_frames() -> None:
         cx, cy = x + size / 2, y + size / 2  # object centre in cells
         hits += abs(ix + 0.5 - cx) <= 1.5 and abs(iy + 0.5 - cy) <= 1.5
     assert hits == 5
+
+
+def test_one_filter_correlation_by_taps_matches_a_brute_force_sum() -> None:
+    # out[n, 0, y, x] = sum_{c, i, j} w[0, c, i, j] * pad(f)[n, c, y + i, x + j], summed by hand in float64
+    from eagle_cli.model.learners.filters import correlate_by_taps
+
+    g = torch.Generator().manual_seed(3)
+    for n, c, h, w, k, p in [(1, 5, 7, 9, 4, 2), (2, 3, 6, 6, 3, 1), (1, 4, 5, 8, 2, 0), (3, 2, 4, 4, 5, 2)]:
+        f = torch.randn(n, c, h, w, generator=g)
+        filt = torch.randn(1, c, k, k, generator=g)
+        fp = torch.nn.functional.pad(f, (p, p, p, p)).double()
+        ho, wo = h + 2 * p - k + 1, w + 2 * p - k + 1
+        ref = torch.zeros(n, 1, ho, wo, dtype=torch.float64)
+        for i in range(k):
+            for j in range(k):
+                tap = filt[0, :, i, j].double()[None, :, None, None]
+                ref[:, 0] += (tap * fp[:, :, i:i + ho, j:j + wo]).sum(1)
+        got = correlate_by_taps(f, filt, p)
+        assert got.shape == (n, 1, ho, wo)
+        assert torch.allclose(got.double(), ref, rtol=1e-5, atol=1e-5)
+        assert torch.equal(apply_filter(f, filt, p), got)  # the GLM's one-filter path
+    # gradients flow to both the features and the filter (the unrolled training steps need them)
+    f = torch.randn(1, 3, 6, 6, requires_grad=True)
+    filt = torch.randn(1, 3, 4, 4, requires_grad=True)
+    correlate_by_taps(f, filt, 2).square().sum().backward()
+    ref_f, ref_w = f.detach().clone().requires_grad_(), filt.detach().clone().requires_grad_()
+    torch.nn.functional.conv2d(ref_f, ref_w, padding=2).square().sum().backward()
+    assert torch.allclose(f.grad, ref_f.grad, atol=1e-4) and torch.allclose(filt.grad, ref_w.grad, atol=1e-4)

@@ -188,23 +188,32 @@ def mask_from_probability(
             win[y0:y1, x0:x1] = 1
             binary &= win
     nan2, nan4 = np.full(2, np.nan), np.full(4, np.nan)
-    if not binary.any():
+    rows, cols = np.flatnonzero(binary.any(axis=1)), np.flatnonzero(binary.any(axis=0))
+    if rows.size == 0:
         return FrameOutput(np.zeros(prob.shape, bool), nan4, nan2, pmax_all, pmax_all, 0.0, pmax_all)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    # components never leave the box of the foreground pixels: label only that part of the frame (the
+    # same components at a fraction of the cost; their numbering does not matter, only which are kept)
+    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    sub, sub_prob = binary[r0:r1, c0:c1], prob[r0:r1, c0:c1]
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(sub, connectivity=8)
     if peak_yx is not None and binary[peak_yx]:
-        peak_label = labels[peak_yx]
+        peak_label = labels[peak_yx[0] - r0, peak_yx[1] - c0]
     else:
-        peak_label = labels.flat[int(np.argmax(np.where(binary > 0, prob, -1.0)))]
+        peak_label = labels.flat[int(np.argmax(np.where(sub > 0, sub_prob, -1.0)))]
     keep = {int(peak_label)}
     if glm_box is not None and np.all(np.isfinite(glm_box)):
         x1, y1, x2, y2 = glm_box
         for lab in range(1, n):
             bx, by, bw, bh = stats[lab, :4]
+            bx, by = bx + c0, by + r0
             if bx < x2 and bx + bw > x1 and by < y2 and by + bh > y1:
                 keep.add(lab)
-    mask = np.isin(labels, sorted(keep))
-    ys, xs = np.nonzero(mask)
-    vals = prob[ys, xs]
+    sub_mask = np.isin(labels, sorted(keep))
+    mask = np.zeros(prob.shape, bool)
+    mask[r0:r1, c0:c1] = sub_mask
+    ys, xs = np.nonzero(sub_mask)
+    vals = sub_prob[ys, xs]
+    ys, xs = ys + r0, xs + c0
     box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], dtype=np.float64)
     w = vals.astype(np.float64)
     center = np.array([np.average(xs + 0.5, weights=w), np.average(ys + 0.5, weights=w)])

@@ -70,15 +70,23 @@ def target_size_cells(box: np.ndarray, stride: int) -> float:
     return math.sqrt(max(1.0, (box[2] - box[0])) * max(1.0, (box[3] - box[1]))) / stride
 
 
-def resample_features(feat: torch.Tensor, factor: float) -> tuple[torch.Tensor, float, float]:
-    """(B, C, H, W) -> (B, C, h, w) with h = round(H * factor); returns the exact per-axis factors."""
+def rms_cell_norm(feat: torch.Tensor) -> torch.Tensor:
+    """(B, C, H, W) -> (B,): the root mean square over cells of the per-cell feature norm."""
+    return (feat * feat).sum(1).mean(dim=(-2, -1)).sqrt()
+
+
+def resample_features(
+    feat: torch.Tensor, factor: float, rms_in: torch.Tensor | None = None
+) -> tuple[torch.Tensor, float, float]:
+    """(B, C, H, W) -> (B, C, h, w) with h = round(H * factor); returns the exact per-axis factors.
+    `rms_in`: `rms_cell_norm(feat)` when the caller already has it (one per frame, for all scales)."""
     h = max(4, int(round(feat.shape[-2] * factor)))
     w = max(4, int(round(feat.shape[-1] * factor)))
     if (h, w) == tuple(feat.shape[-2:]):
         return feat, 1.0, 1.0
     out = F.interpolate(feat, size=(h, w), mode="bilinear", align_corners=False, antialias=factor < 1)
     # keep the RMS cell norm: smoothing by the resampling must not bias the scale selection
-    rms_in = (feat * feat).sum(1).mean(dim=(-2, -1)).sqrt()
+    rms_in = rms_cell_norm(feat) if rms_in is None else rms_in
     rms_out = (out * out).sum(1).mean(dim=(-2, -1)).sqrt().clamp(min=1e-8)
     out = out * (rms_in / rms_out)[:, None, None, None]
     return out, h / feat.shape[-2], w / feat.shape[-1]
@@ -281,12 +289,13 @@ class LocalisationModel:
         b, _, hn, wn = feats.shape
         maps, peaks, rhos = [], [], []
         done: dict[float, tuple[torch.Tensor, torch.Tensor]] = {}
+        rms_in = rms_cell_norm(feats)
         for rho in self.cfg.scales if scales is None else scales:
             # cap the map size (small targets): the response is then computed slightly coarser
             factor = min(self.query_factor * rho, max(self.cfg.max_factor, self.query_factor))
             rhos.append(factor / self.query_factor)
             if factor not in done:  # capped scales share one factor: the same map, computed once
-                fr, fy, fx = resample_features(feats, factor)
+                fr, fy, fx = resample_features(feats, factor, rms_in)
                 h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
                 ho, wo = h.shape[-2:]
                 off = filter_output_offset(self.k, self.p)
