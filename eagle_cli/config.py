@@ -82,6 +82,11 @@ class BackboneConfig(_Section):
     fhog_color: bool = Field(True, description="append per-cell Lab means and 8 soft colour-name channels")
     fhog_color_weight: float = Field(1.0, ge=0, description="scale of the colour channels relative to HOG")
     batch_size: int = Field(16, ge=1, description="frames per backbone call")
+    feature_dtype: Literal["float32", "float16"] = Field(
+        "float32", description="precision the backbone's features are kept in between the backbone and the "
+        "memories (in-memory blocks and the disk feature store): float16 halves their memory and disk and "
+        "rounds every feature (predictions move slightly; docs/benchmarks.md); float32 keeps them exact"
+    )
 
 
 class MaskConfig(_Section):

@@ -78,6 +78,24 @@ def test_a_damaged_block_is_recomputed_and_rewritten(tmp_path):
     assert not list(path.parent.glob(".*tmp"))  # no temp file left behind
 
 
+def test_float16_blocks_are_rounded_once_and_read_back_bit_identical(tmp_path):
+    clip = Clip(16)
+    store = DiskFeatureStore(tmp_path / "feat", {"name": "pool", "feature_dtype": "float16"})
+    first = ClipFeatures(MeanPool(), block=8, max_bytes=0, dtype="float16")
+    first.store = store
+    got = first.get(clip, [3, 12])
+    ref = MeanPool()(frames_to_tensor(clip.data[[3, 12]]))
+    # served as float32, equal to the float32 features rounded to half precision (10-bit mantissa)
+    assert got.dtype == torch.float32 and torch.equal(got, ref.half().float())
+    assert (got - ref).abs().max() <= 2**-11 * ref.abs().max() and not torch.equal(got, ref)
+    assert np.load(store.block_path(clip, 8, 0)).dtype == np.float16  # half the bytes on disk
+    second = ClipFeatures(MeanPool(), block=8, max_bytes=0, dtype="float16")
+    second.store = DiskFeatureStore(tmp_path / "feat", {"name": "pool", "feature_dtype": "float16"})
+    assert torch.equal(second.get(clip, [3, 12]), got) and second.computed_frames == 0
+    # a float32 reader finds no block of its dtype in a float16 file: it recomputes rather than upcasts
+    assert store.load(clip, 8, 0, torch.float32) is None
+
+
 def test_remove_clip_deletes_its_features_and_then_the_root(tmp_path):
     root = tmp_path / "feat"
     store = DiskFeatureStore(root, {"name": "pool"})

@@ -33,7 +33,9 @@ class FeatureTemplateLocalizer:
             backbone = build_backbone(cfg.backbone)
         self.backbone = backbone
         mb = cfg.runner.feature_cache_mb
-        self.clip_features = ClipFeatures(backbone, cfg.schedule.batch_frames, mb * 2**20)
+        self.clip_features = ClipFeatures(
+            backbone, cfg.schedule.batch_frames, mb * 2**20, cfg.backbone.feature_dtype
+        )
 
     def matcher(self, query: QueryInput) -> QueryMatcher:
         """The query's templates (QueryMatcher.from_query with `cfg.template`)."""

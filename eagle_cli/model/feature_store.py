@@ -1,13 +1,15 @@
 """Per-clip backbone features on disk, shared by every worker process of one `eagle predict` run.
 
 Layout: `ROOT/<clip_uid>/<key>/b<k>.npy`, one file per aligned block k (frames [k*block, (k+1)*block),
-`model/features.py`), float32 (n, C, h, w) exactly as the backbone returned it, so a block read back is
-bit-identical to a recomputed one. `key` hashes what the features depend on: the clip cache's fingerprint,
-the backbone section of the config and the block size. Each block is written to a temporary file and
+`model/features.py`), (n, C, h, w) exactly as the features are kept (float32 as the backbone returned
+them, or float16 with `backbone.feature_dtype`), so a block read back is bit-identical to a recomputed
+one. `key` hashes what the features depend on: the clip cache's fingerprint, the backbone section of the
+config (its feature dtype included) and the block size. Each block is written to a temporary file and
 renamed, so a reader sees a whole block or none; two workers that compute the same block at once write
 identical bytes and the later rename wins. A clip's folder is removed once its last query is done
 (`remove_clip`); one left by a crash is reused by the rerun (same key) or ignored (another key).
-Disk per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB).
+Disk per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB;
+half that in float16).
 """
 
 from __future__ import annotations
@@ -51,15 +53,17 @@ class DiskFeatureStore:
         key = store_key(source.fingerprint, self.backbone, block)
         return self.root / source.clip_uid / key / f"b{int(k):06d}.npy"
 
-    def load(self, source: Any, block: int, k: int) -> torch.Tensor | None:
-        """Block k's (n, C, h, w) float32 features, or None when no finished file exists (or it is damaged:
-        then the caller recomputes and rewrites it)."""
+    def load(
+        self, source: Any, block: int, k: int, dtype: torch.dtype = torch.float32
+    ) -> torch.Tensor | None:
+        """Block k's (n, C, h, w) features of `dtype` (float32 or float16), or None when no finished file of
+        that dtype exists (or it is damaged: then the caller recomputes and rewrites it)."""
         path = self.block_path(source, block, k)
         try:
             arr = np.load(path, allow_pickle=False)
         except (OSError, ValueError, EOFError):
             return None
-        if arr.ndim != 4 or arr.dtype != np.float32:
+        if arr.ndim != 4 or arr.dtype != {torch.float32: np.float32, torch.float16: np.float16}[dtype]:
             return None
         self.reads += 1
         return torch.from_numpy(arr)
@@ -71,7 +75,7 @@ class DiskFeatureStore:
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             with open(tmp, "wb") as fh:
-                np.save(fh, feats.detach().cpu().numpy().astype(np.float32, copy=False), allow_pickle=False)
+                np.save(fh, feats.detach().cpu().numpy(), allow_pickle=False)  # its own dtype
             os.replace(tmp, path)
         except OSError:
             tmp.unlink(missing_ok=True)  # the store is a speed-up: a failed write only costs a recompute

@@ -11,7 +11,8 @@ from memory is read from disk before it is computed, and a computed block is wri
 worker processes of one run share a clip's features and memory stays at `max_bytes` however long the clip.
 The in-memory blocks belong to one localizer (one backbone and config) and one frame source at a
 time: a new source (the next clip) empties it, so features never outlive the frames they came from.
-Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB).
+Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB);
+half that with `backbone.feature_dtype` float16, whose blocks are rounded once, when computed.
 """
 
 from __future__ import annotations
@@ -48,9 +49,12 @@ class ClipFeatures:
     """Raw backbone features of one frame source, by aligned blocks, LRU within `max_bytes` (0 = keep none:
     every request recomputes, which is how the reuse is checked against recomputation)."""
 
-    def __init__(self, backbone: Backbone, block: int, max_bytes: int) -> None:
+    def __init__(self, backbone: Backbone, block: int, max_bytes: int, dtype: str = "float32") -> None:
         self.backbone = backbone
         self.block = max(1, int(block))
+        # float16 blocks: computed ones are rounded before first use, so a block read back from the
+        # disk store is bit-identical to one computed here
+        self.dtype = {"float32": torch.float32, "float16": torch.float16}[dtype]
         self._source: FrameSource | None = None
         self._blocks = TensorLRU(max_bytes)
         self.computed_frames = 0  # frames run through the backbone (for the timings)
@@ -68,9 +72,10 @@ class ClipFeatures:
             return hit
         store = self.store if self.store is not None and DiskFeatureStore.supports(source) else None
         lo, hi = k * self.block, min((k + 1) * self.block, int(source.num_frames))
-        feats = None if store is None else store.load(source, self.block, k)
+        feats = None if store is None else store.load(source, self.block, k, self.dtype)
         if feats is None or feats.shape[0] != hi - lo:
             feats = self.backbone(frames_to_tensor(source.frames(list(range(lo, hi))))).float().cpu()
+            feats = feats.to(self.dtype)
             self.computed_frames += hi - lo
             if store is not None:
                 store.save(source, self.block, k, feats)
@@ -106,4 +111,4 @@ class ClipFeatures:
         for i in idx:
             k, j = divmod(int(i), self.block)
             rows.append(self._block(source, k)[j])
-        return torch.stack(rows)
+        return torch.stack(rows).float()

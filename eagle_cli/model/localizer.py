@@ -137,7 +137,8 @@ class EagleLocalizer:
             backbone = build_backbone(cfg.backbone)
         self.backbone = backbone
         self.clip_features = ClipFeatures(
-            backbone, cfg.schedule.batch_frames, cfg.runner.feature_cache_mb * 2**20
+            backbone, cfg.schedule.batch_frames, cfg.runner.feature_cache_mb * 2**20,
+            cfg.backbone.feature_dtype,
         )
         if initial_mask_fn is None:
             from eagle_cli.model.initial_mask import initial_query_mask
