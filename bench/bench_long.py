@@ -4,8 +4,9 @@ The set is `eagle synth --profile ego4d` (600-2,400 frames, 3-6 query sets per c
 several times; docs/synth.md), rendered at 640x360 and letterboxed to 448 like every bench. Runs, each in
 a fresh process tree whose per-process peak RSS is sampled:
 
-- `before`: one clip per worker, features in a per-process LRU of 2 GB (how `--workers 2` ran before the
-  disk feature store);
+- `before`: the code as it was before the long-clip work (commit BEFORE_COMMIT, exported with `git archive`
+  and run from there): one clip per worker, features in a per-process LRU of 2 GB, the per-step kernels of
+  then;
 - `store`: the default, the disk feature store shared by all workers, queries spread over them;
 - `store_w1`: the same with one worker, whose prediction file must be byte-identical to `store`'s.
 
@@ -41,7 +42,25 @@ SEED = 31
 CLIPS = 6
 RESOLUTION = "640x360"
 SCALING_FRAMES = (600, 1200, 2400)
-BEFORE = ["--set", "runner.feature_store=memory", "--set", "runner.feature_cache_mb=2048"]
+# the last commit before the disk feature store and the faster per-step kernels ("today's" speed)
+BEFORE_COMMIT = "48518f29a0648d67e9a37971489689b7d1828aff"
+
+
+def export_commit(commit: str, dest: Path) -> Path:
+    """The code of `commit` (eagle_cli, eval, data_schemas) under dest, from this checkout's history."""
+    if (dest / "eagle_cli").is_dir():
+        return dest
+    repo = HERE.parent
+    known = subprocess.run(["git", "-C", str(repo), "cat-file", "-e", f"{commit}^{{commit}}"],
+                           capture_output=True)
+    if known.returncode != 0:
+        raise RuntimeError(f"bench_long: commit {commit[:10]} (the 'before' code) is not in {repo}'s "
+                           "history; run it from a full clone (not --depth 1), or with --parts scaling,early")
+    dest.mkdir(parents=True, exist_ok=True)
+    arch = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, "eagle_cli", "eval",
+                           "data_schemas"], capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=arch.stdout, check=True)
+    return dest
 
 
 def eagle(args: list[str]) -> list[str]:
@@ -67,13 +86,14 @@ def _sample_tree(pid: int, peaks: dict[int, int], stop: threading.Event) -> None
         stop.wait(0.2)
 
 
-def run_tree(args: list[str]) -> dict:
-    """`eagle ARGS` in a fresh process tree: wall seconds, stdout, the peak RSS of its largest process."""
+def run_tree(args: list[str], cwd: Path | None = None) -> dict:
+    """`eagle ARGS` in a fresh process tree: wall seconds, stdout, the peak RSS of its largest process.
+    `cwd`: a folder holding another version's eagle_cli, imported in place of this checkout's."""
     peaks: dict[int, int] = {}
     stop = threading.Event()
     t0 = time.perf_counter()
     proc = subprocess.Popen(eagle(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=HERE.parent)
+                            cwd=HERE.parent if cwd is None else cwd)
     th = threading.Thread(target=_sample_tree, args=(proc.pid, peaks, stop), daemon=True)
     th.start()
     out, err = proc.communicate()
@@ -104,9 +124,9 @@ def make_set(root: Path, name: str, clips: int, frames: str | None, seed: int) -
     return ds
 
 
-def predict(ds: Path, out: Path, workers: int, extra: list[str]) -> dict:
+def predict(ds: Path, out: Path, workers: int, extra: list[str], code: Path | None = None) -> dict:
     r = run_tree(["predict", "vq2d", "--annotations", str(ds / "vq_val.json"), "--cache", str(ds / "cache"),
-                  "--out", str(out), "--workers", str(workers), "--quiet", *extra])
+                  "--out", str(out), "--workers", str(workers), "--quiet", *extra], cwd=code)
     m = re.search(r"(\d+) frames in ([\d.]+) s \(([\d.]+) frames/s wall, ([\d.]+) per CPU-second\)",
                   r["stdout"])
     assert m, r["stdout"]
@@ -147,6 +167,17 @@ def unique_frames(ds: Path) -> int:
                       default=0)
             total += min(n_of.get(c["clip_uid"], top), -(-top // 8) * 8)
     return total
+
+
+def max_score_diff(a: Path, b: Path) -> float:
+    """The largest difference of a query's score between two prediction files (same queries)."""
+    def scores(p: Path) -> dict:
+        doc = json.loads(p.read_text())
+        return {(c["clip_uid"], i, q): float(x.get("score", 0.0)) for v in doc["results"]["videos"]
+                for c in v["clips"] for i, pr in enumerate(c["predictions"])
+                for q, x in pr["query_sets"].items()}
+    sa, sb = scores(a), scores(b)
+    return max((abs(sa[k] - sb[k]) for k in sa.keys() & sb.keys()), default=0.0)
 
 
 EGO4D_VAL_QUERIES = 4500  # the issue's figure for the Ego4D VQ2D val split
@@ -211,15 +242,23 @@ def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = 
             meta = json.loads((ds / "dataset.json").read_text())
             kw = {"clips": clips, "clip_frames": [c["num_frames"] for c in meta["clips"]],
                   "queries": meta["num_queries"], "unique_frames": unique_frames(ds), "seed": SEED}
+            before_code = export_commit(BEFORE_COMMIT, root / "before_code")
             runs, results = {}, {}
-            for name, workers, extra in (("before", 2, BEFORE), ("store", 2, []), ("store_w1", 1, [])):
+            plan = (("before", 2, before_code), ("store", 2, None), ("store_w1", 1, None))
+            for name, workers, code in plan:
                 out = _fresh(root / f"pred_{name}.json")
-                res = predict(ds, out, workers, extra)
-                runs[name], results[name] = out.read_bytes(), res
+                res = predict(ds, out, workers, [], code)
+                runs[name], results[name] = out, res
                 rows += _metric_rows("ego4d", name, res, {**kw, "workers": workers})
                 report(name, res)
-            checks = {"identical_1_and_2_workers": runs["store"] == runs["store_w1"],
-                      "identical_to_before": runs["store"] == runs["before"],
+            from bench_float16 import compare_predictions
+
+            same = compare_predictions(runs["before"], runs["store"])
+            same_w1 = runs["store"].read_bytes() == runs["store_w1"].read_bytes()
+            checks = {"identical_1_and_2_workers": same_w1,
+                      "before_same_windows": same["same_window"], "before_same_boxes": same["same_boxes"],
+                      "before_queries": same["queries"], "before_max_box_diff_px": same["max_box_diff_px"],
+                      "before_max_score_diff": max_score_diff(runs["before"], runs["store"]),
                       "speedup_wall_vs_before": results["store"]["frames_per_wall_s"]
                       / results["before"]["frames_per_wall_s"]}
             rows += [{"bench": BENCH, "set": "ego4d", "metric": k, "value": float(v)}

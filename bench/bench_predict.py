@@ -430,6 +430,9 @@ def run(
             base = {"bench": BENCH, "variant": name, "queries": n_q}
             for k, unit in METRICS.items():
                 rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
+            records = Path(f"{out}.queries").glob("*/*.json")
+            scanned = float(sum(len(json.loads(f.read_text())["frames"]) for f in records))
+            rows.append({**base, "metric": f"{name}.frames_scanned", "value": scanned, "unit": "frames"})
             per_cpu = s.frames_per_cpu_second if s else 1e3 / max(stages.get("total_cpu", 0.0), 1e-9)
             rows.append({**base, "metric": f"{name}.frames_per_cpu_s", "value": per_cpu, "unit": "frames/s"})
             if s is not None:
