@@ -29,15 +29,15 @@ BENCH = "float16"
 F16 = ["--set", "backbone.feature_dtype=float16"]
 
 
-def predictions_by_query(path: Path) -> dict[tuple[str, int, str], list[dict]]:
-    """A challenge file -> {(clip_uid, annotation index, query set id): its response-track boxes}."""
+def predictions_by_query(path: Path) -> dict[tuple[str, int, str], dict]:
+    """A challenge file -> {(clip_uid, annotation index, query set id): its prediction (bboxes, score)}."""
     doc = json.loads(path.read_text())
     out = {}
     for v in doc["results"]["videos"]:
         for c in v["clips"]:
             for ai, pred in enumerate(c["predictions"]):
                 for qid, q in pred["query_sets"].items():
-                    out[(c["clip_uid"], ai, qid)] = q["bboxes"]
+                    out[(c["clip_uid"], ai, qid)] = q
     return out
 
 
@@ -47,8 +47,8 @@ def compare_predictions(a: Path, b: Path) -> dict[str, float]:
     pa, pb = predictions_by_query(a), predictions_by_query(b)
     same_window = same_boxes = 0
     worst = 0.0
-    for k, boxes in pa.items():
-        other = pb.get(k, [])
+    for k, pred in pa.items():
+        boxes, other = pred["bboxes"], pb.get(k, {}).get("bboxes", [])
         fa = {x["fno"]: x for x in boxes}
         fb = {x["fno"]: x for x in other}
         same_window += fa.keys() == fb.keys()

@@ -171,13 +171,11 @@ def unique_frames(ds: Path) -> int:
 
 def max_score_diff(a: Path, b: Path) -> float:
     """The largest difference of a query's score between two prediction files (same queries)."""
-    def scores(p: Path) -> dict:
-        doc = json.loads(p.read_text())
-        return {(c["clip_uid"], i, q): float(x.get("score", 0.0)) for v in doc["results"]["videos"]
-                for c in v["clips"] for i, pr in enumerate(c["predictions"])
-                for q, x in pr["query_sets"].items()}
-    sa, sb = scores(a), scores(b)
-    return max((abs(sa[k] - sb[k]) for k in sa.keys() & sb.keys()), default=0.0)
+    from bench_float16 import predictions_by_query
+
+    pa, pb = predictions_by_query(a), predictions_by_query(b)
+    return max((abs(float(pa[k].get("score", 0.0)) - float(pb[k].get("score", 0.0)))
+                for k in pa.keys() & pb.keys()), default=0.0)
 
 
 EGO4D_VAL_QUERIES = 4500  # the issue's figure for the Ego4D VQ2D val split
