@@ -17,6 +17,8 @@ from eagle_cli.model.features import ClipFeatures
 from eagle_cli.model.interfaces import LocalizationResult
 from eagle_cli.model.query_match import (
     QueryMatcher,
+    box_sums,
+    cosine_maps,
     ncc_to_score,
     pick_confident_frames,
     self_template_presence,
@@ -31,6 +33,43 @@ def test_ncc_to_score_is_the_one_definition():
 
     assert template.ncc_to_score is ncc_to_score
     assert ncc_to_score(0.75, 0.5) == 0.5 and ncc_to_score(-0.3, 0.0) == 0.0
+
+
+def test_box_sums_against_brute_force():
+    rng = np.random.default_rng(11)
+    v = torch.from_numpy(rng.normal(size=(2, 7, 9)).astype(np.float32))
+    got = box_sums(v, 3, 4).numpy()
+    assert got.shape == (2, 5, 6)
+    vn = v.numpy().astype(np.float64)
+    ref = np.array(
+        [[[vn[b, y : y + 3, x : x + 4].sum() for x in range(6)] for y in range(5)] for b in range(2)]
+    )
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+
+
+def test_cosine_maps_match_a_float64_brute_force_for_every_template_and_frame():
+    """Three frames, four templates of different shapes, one as large as the frame (a single window) and
+    one one cell short of it (where a circular correlation would wrap if the windows left the frame)."""
+    rng = np.random.default_rng(4)
+    c, hh, ww = 5, 9, 12
+    f = torch.from_numpy(rng.normal(size=(3, c, hh, ww)).astype(np.float32))
+    f[2, :, :4, :5] = 0.0  # windows without energy there
+    shapes = [(2, 3), (4, 4), (hh, ww), (hh - 1, ww - 1)]
+    temps = [torch.from_numpy(rng.normal(size=(c, h, w)).astype(np.float32)) for h, w in shapes]
+    maps = cosine_maps(f, temps)
+    fn = f.numpy().astype(np.float64)
+    for (h, w), t, got in zip(shapes, temps, maps, strict=True):
+        assert got.shape == (3, hh - h + 1, ww - w + 1) and got.dtype == torch.float32
+        tn = t.numpy().astype(np.float64)
+        for b in range(3):
+            for y in range(hh - h + 1):
+                for x in range(ww - w + 1):
+                    win = fn[b, :, y : y + h, x : x + w]
+                    e = np.linalg.norm(win)
+                    ref = (win * tn).sum() / (e * np.linalg.norm(tn)) if e > 0 else 0.0
+                    assert abs(float(got[b, y, x]) - ref) < 1e-5
+    # the zeroed corner: a 2 x 3 window inside it has no energy and scores exactly 0
+    assert float(maps[0][2, 0, 0]) == 0.0
 
 
 @pytest.mark.parametrize("scale_index", [0, 1, 2])

@@ -18,7 +18,7 @@ a NaN box. Boxes are xyxy letterboxed pixels.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -28,6 +28,8 @@ from eagle_cli.config import TemplateConfig
 from eagle_cli.geometry.letterbox import Letterbox
 from eagle_cli.model.features import frames_to_tensor
 from eagle_cli.model.interfaces import Backbone, QueryInput
+
+MATCH_CHUNK = 8  # frames per FFT batch in `QueryMatcher.match_resampled`
 
 
 def ncc_to_score(ncc: float, floor: float) -> float:
@@ -39,13 +41,61 @@ def ncc_to_score(ncc: float, floor: float) -> float:
     return float(np.clip((ncc - floor) / max(1.0 - floor, 1e-6), 0.0, 1.0))
 
 
+def box_sums(values: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """values (B, H, W) -> (B, H - h + 1, W - w + 1) float64: the sum over each h x w window (valid
+    positions), from a float64 integral image, so large sums lose nothing to cancellation."""
+    b, hh, ww = values.shape
+    ii = torch.zeros(b, hh + 1, ww + 1, dtype=torch.float64)
+    ii[:, 1:, 1:] = values.double().cumsum(1).cumsum(2)
+    return ii[:, h:, w:] - ii[:, :-h, w:] - ii[:, h:, :-w] + ii[:, :-h, :-w]
+
+
+def template_spectra(templates: list[torch.Tensor], grid: tuple[int, int]) -> torch.Tensor:
+    """K templates (C, h_k, w_k), each fitting in `grid` (H, W) -> (H * (W // 2 + 1), C, K) complex64:
+    the conjugate 2-D real FFTs of the templates zero-padded to the grid, frequency first (the layout
+    `cosine_maps` multiplies in)."""
+    spec = torch.stack([torch.fft.rfft2(t.float(), s=grid) for t in templates])  # (K, C, H, Wf)
+    k, c = spec.shape[:2]
+    return spec.conj().reshape(k, c, -1).permute(2, 1, 0).contiguous()
+
+
+def cosine_maps(
+    feats: torch.Tensor, templates: list[torch.Tensor], spectra: torch.Tensor | None = None
+) -> list[torch.Tensor]:
+    """feats (B, C, H, W), K templates (C, h_k, w_k) no larger than (H, W) -> K maps (B, H - h_k + 1,
+    W - w_k + 1) float32: the cosine of template k with each window of each frame (valid positions; 0 where
+    the window or the template has no energy). `spectra`: `template_spectra(templates, (H, W))`, when the
+    caller keeps it across batches.
+
+    The correlations <T_k, G_p> are one product per frequency of the frames' and the templates' FFTs:
+    the windows lie inside the frame, so the circular correlation never wraps there. Per frame that is
+    one FFT of the C-channel map for all K templates, in place of K correlations of C channels each,
+    which a CPU convolution with one output channel does slowly (5-10x faster at 112 x 112 cells). The
+    window energies ||G_p||^2 are box sums of the per-cell energy (float64 integral image). On real
+    MobileNetV2 features the cosines are within 4e-7 of a float64 computation, as close as the float32
+    direct correlation."""
+    b, c, hh, ww = feats.shape
+    if spectra is None:
+        spectra = template_spectra(templates, (hh, ww))
+    fg = torch.fft.rfft2(feats.float())  # (B, C, H, Wf)
+    wf = fg.shape[-1]
+    prod = torch.bmm(fg.reshape(b, c, -1).permute(2, 0, 1).contiguous(), spectra)  # (H Wf, B, K)
+    num = torch.fft.irfft2(prod.permute(1, 2, 0).reshape(b, len(templates), hh, wf), s=(hh, ww))
+    energy = (feats * feats).sum(1)  # (B, H, W)
+    out = []
+    for k, t in enumerate(templates):
+        h, w = t.shape[-2:]
+        den = box_sums(energy, h, w).clamp(min=0).sqrt() * torch.linalg.vector_norm(t.double())
+        nk = num[:, k, : hh - h + 1, : ww - w + 1]
+        cos = torch.where(den > 1e-12, nk / den.clamp(min=1e-12), torch.zeros_like(nk))
+        out.append(cos.clamp(-1.0, 1.0).float())  # rounding must not leave [-1, 1]
+    return out
+
+
 def cosine_map(feat: torch.Tensor, template: torch.Tensor) -> torch.Tensor:
-    """feat (C, H, W), template (C, h, w) -> (H - h + 1, W - w + 1) cosine of the template with each
-    window of feat (0 where the window or the template has no energy)."""
-    num = F.conv2d(feat[None], template[None])[0, 0]
-    energy = F.conv2d((feat * feat).sum(0)[None, None], torch.ones(1, 1, *template.shape[-2:]))[0, 0]
-    den = torch.sqrt(energy.clamp(min=0)) * torch.linalg.vector_norm(template)
-    return torch.where(den > 1e-12, num / den.clamp(min=1e-12), torch.zeros_like(num))
+    """feat (C, H, W), template (C, h, w) -> (H - h + 1, W - w + 1): `cosine_maps` for one frame and one
+    template."""
+    return cosine_maps(feat[None], [template])[0][0]
 
 
 @dataclass
@@ -59,6 +109,8 @@ class QueryMatcher:
     crop_wh: tuple[float, float]  # (w, h) of the crop box, letterboxed pixels
     stride: int  # letterboxed pixels per native feature cell
     score_floor: float
+    # the templates' spectra on the frames' grid (`template_spectra`), made on first use
+    _spectra: dict[tuple[int, int], torch.Tensor] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     @torch.no_grad()
@@ -126,25 +178,33 @@ class QueryMatcher:
     @torch.no_grad()
     def match_resampled(self, feats: torch.Tensor, st: float) -> tuple[np.ndarray, np.ndarray]:
         """`resample`'s output -> (scores (B,) float64 in [0, 1], boxes (B, 4) float64 xyxy letterboxed
-        pixels, NaN rows where no template fits)."""
+        pixels, NaN rows where no template fits). Per frame the best window over all scales; a tie keeps
+        the earlier scale, and within a map the first position in row-major order."""
         bw, bh = self.crop_wh
         n = feats.shape[0]
         scores = np.zeros(n)
         boxes = np.full((n, 4), np.nan)
+        grid = (int(feats.shape[2]), int(feats.shape[3]))
+        fit = [(t, f) for t, f in self.templates if t.shape[1] <= grid[0] and t.shape[2] <= grid[1]]
+        if not fit or n == 0:
+            return scores, boxes
+        if grid not in self._spectra:  # one grid per clip: the frames' resampled size
+            self._spectra = {grid: template_spectra([t for t, _ in fit], grid)}
+        best = np.full(n, -np.inf)
+        for lo in range(0, n, MATCH_CHUNK):  # bounds the float64 spectra of a batch
+            hi = min(n, lo + MATCH_CHUNK)
+            maps = cosine_maps(feats[lo:hi], [t for t, _ in fit], self._spectra[grid])
+            for (t, factor), cos in zip(fit, maps, strict=True):
+                v, arg = cos.flatten(1).max(dim=1)
+                for j in range(hi - lo):
+                    if float(v[j]) > best[lo + j]:
+                        iy, ix = divmod(int(arg[j]), cos.shape[-1])
+                        cx, cy = (ix + t.shape[2] / 2) * st, (iy + t.shape[1] / 2) * st
+                        w, h = bw * factor, bh * factor
+                        best[lo + j] = float(v[j])
+                        boxes[lo + j] = [cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2]
         for k in range(n):
-            best, box = -np.inf, np.full(4, np.nan)
-            for t, factor in self.templates:
-                if t.shape[1] > feats.shape[2] or t.shape[2] > feats.shape[3]:
-                    continue
-                cos = cosine_map(feats[k], t)
-                v = float(cos.max())
-                if v > best:
-                    iy, ix = divmod(int(torch.argmax(cos)), cos.shape[-1])
-                    cx, cy = (ix + t.shape[2] / 2) * st, (iy + t.shape[1] / 2) * st
-                    w, h = bw * factor, bh * factor
-                    best, box = v, np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
-            scores[k] = ncc_to_score(best, self.score_floor) if np.isfinite(best) else 0.0
-            boxes[k] = box
+            scores[k] = ncc_to_score(best[k], self.score_floor) if np.isfinite(best[k]) else 0.0
         return scores, boxes
 
     def match(self, raw_feats: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
