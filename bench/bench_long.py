@@ -15,7 +15,7 @@ worker and the cost per frame step, so that a cost growing with clip length show
 come from the per-query records, the backbone's from the feature precompute (docs/benchmarks.md turns
 them into a cost model).
 
-Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early] [--json F]
+Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early] [--json F] [--merge]
 (`make bench-long` = bench/run_all.py --only long: the table, and bench/results/long.json)
 """
 
@@ -296,6 +296,8 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, default=None, help="work folder kept (and reused by a rerun)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--parts", default="speed,scaling,early", help="comma list of speed, scaling, early")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the rows of --json's other sets and replace only those of the parts run now")
     a = ap.parse_args()
     t0 = time.perf_counter()
     rows = run(a.quick, a.keep, tuple(a.parts.split(",")))
@@ -304,8 +306,21 @@ def main() -> None:
 
         from eagle_cli.utils.io import atomic_write_json
 
-        atomic_write_json(a.json, {"bench": BENCH, "machine": machine(), "wall_s": time.perf_counter() - t0,
-                                   "rows": rows, "date": time.strftime("%Y-%m-%d")}, indent=1)
+        out = {"bench": BENCH, "machine": machine(), "wall_s": time.perf_counter() - t0, "rows": rows,
+               "date": time.strftime("%Y-%m-%d")}
+        if a.merge and a.json.exists():
+            out = merge_rows(json.loads(a.json.read_text()), out)
+        atomic_write_json(a.json, out, indent=1)
+
+
+def merge_rows(old: dict, new: dict) -> dict:
+    """The bench JSON `old` with every row of a set that `new` measured replaced by `new`'s rows. `set_dates`
+    keeps the date each set was measured on; `date` and `wall_s` are this run's."""
+    fresh = {r["set"] for r in new["rows"]}
+    dates = {**{r["set"]: old.get("date") for r in old["rows"]}, **old.get("set_dates", {})}
+    dates.update({s: new["date"] for s in fresh})
+    kept = [r for r in old["rows"] if r["set"] not in fresh]
+    return {**new, "rows": kept + new["rows"], "set_dates": dates}
 
 
 if __name__ == "__main__":
