@@ -109,7 +109,8 @@ class QueryMatcher:
     crop_wh: tuple[float, float]  # (w, h) of the crop box, letterboxed pixels
     stride: int  # letterboxed pixels per native feature cell
     score_floor: float
-    # the templates' spectra on the frames' grid (`template_spectra`), made on first use
+    # the templates' spectra on the frames' grid (`template_spectra`), made on first use (the templates
+    # never change after construction: a self-template is a QueryMatcher of its own)
     _spectra: dict[tuple[int, int], torch.Tensor] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -191,7 +192,7 @@ class QueryMatcher:
         if grid not in self._spectra:  # one grid per clip: the frames' resampled size
             self._spectra = {grid: template_spectra([t for t, _ in fit], grid)}
         best = np.full(n, -np.inf)
-        for lo in range(0, n, MATCH_CHUNK):  # bounds the float64 spectra of a batch
+        for lo in range(0, n, MATCH_CHUNK):  # bounds the memory of a batch's spectra
             hi = min(n, lo + MATCH_CHUNK)
             maps = cosine_maps(feats[lo:hi], [t for t, _ in fit], self._spectra[grid])
             for (t, factor), cos in zip(fit, maps, strict=True):
