@@ -13,7 +13,7 @@ import torch
 from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig
 from eagle_cli.model.features import ClipFeatures, aligned_batches
-from eagle_cli.model.query_match import cosine_map
+from eagle_cli.model.query_match import cosine_maps
 from eagle_cli.vq2d.queries import iter_query_specs
 from eagle_cli.vq2d.records import record_path
 from eagle_cli.vq2d.workers import group_by_clip
@@ -83,11 +83,11 @@ def test_store_evicts_least_recently_used_within_its_budget():
     assert zero.computed_frames == 16  # keeps nothing: recomputes
 
 
-def test_cosine_map_against_brute_force():
+def test_cosine_maps_against_brute_force():
     rng = np.random.default_rng(3)
     f = torch.from_numpy(rng.normal(size=(4, 9, 11)).astype(np.float32))
     t = torch.from_numpy(rng.normal(size=(4, 3, 2)).astype(np.float32))
-    got = cosine_map(f, t).numpy()
+    got = cosine_maps(f[None], [t])[0][0].numpy()
     assert got.shape == (7, 10)
     fn, tn = f.numpy().astype(np.float64), t.numpy().astype(np.float64)
     for y in range(7):
@@ -95,7 +95,7 @@ def test_cosine_map_against_brute_force():
             w = fn[:, y : y + 3, x : x + 2]
             ref = (w * tn).sum() / (np.linalg.norm(w) * np.linalg.norm(tn))
             assert abs(got[y, x] - ref) < 1e-5
-    assert cosine_map(torch.zeros(4, 9, 11), t).abs().max() == 0  # no energy: 0, not NaN
+    assert cosine_maps(torch.zeros(1, 4, 9, 11), [t])[0].abs().max() == 0  # no energy: 0, not NaN
 
 
 @pytest.fixture(scope="module")

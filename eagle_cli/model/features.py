@@ -74,8 +74,8 @@ class ClipFeatures:
         lo, hi = k * self.block, min((k + 1) * self.block, int(source.num_frames))
         feats = None if store is None else store.load(source, self.block, k, self.dtype)
         if feats is None or feats.shape[0] != hi - lo:
-            feats = self.backbone(frames_to_tensor(source.frames(list(range(lo, hi))))).float().cpu()
-            feats = feats.to(self.dtype)
+            frames = frames_to_tensor(source.frames(list(range(lo, hi))))
+            feats = self.backbone(frames).float().cpu().to(self.dtype)
             self.computed_frames += hi - lo
             if store is not None:
                 store.save(source, self.block, k, feats)

@@ -92,12 +92,6 @@ def cosine_maps(
     return out
 
 
-def cosine_map(feat: torch.Tensor, template: torch.Tensor) -> torch.Tensor:
-    """feat (C, H, W), template (C, h, w) -> (H - h + 1, W - w + 1): `cosine_maps` for one frame and one
-    template."""
-    return cosine_maps(feat[None], [template])[0][0]
-
-
 @dataclass
 class QueryMatcher:
     """One query's templates, matched against frames' raw backbone features (`match`)."""

@@ -43,9 +43,9 @@ class FusedConv:
     relu6: bool
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        attr, scalars = ("hardtanh", [0.0, 6.0]) if self.relu6 else ("none", [])
-        return self.op(x, self.weight, self.bias, list(self.padding), list(self.stride), list(self.dilation),
-                       self.groups, attr, scalars, "")
+        attr, scalars = ("hardtanh", (0.0, 6.0)) if self.relu6 else ("none", ())
+        return self.op(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups, attr,
+                       scalars, "")
 
 
 @dataclass(frozen=True)

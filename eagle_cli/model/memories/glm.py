@@ -87,7 +87,7 @@ def resample_features(
     out = F.interpolate(feat, size=(h, w), mode="bilinear", align_corners=False, antialias=factor < 1)
     # keep the RMS cell norm: smoothing by the resampling must not bias the scale selection
     rms_in = rms_cell_norm(feat) if rms_in is None else rms_in
-    rms_out = (out * out).sum(1).mean(dim=(-2, -1)).sqrt().clamp(min=1e-8)
+    rms_out = rms_cell_norm(out).clamp(min=1e-8)
     out = out * (rms_in / rms_out)[:, None, None, None]
     return out, h / feat.shape[-2], w / feat.shape[-1]
 
