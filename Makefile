@@ -9,6 +9,7 @@
 #   make report-screenshot - rebuild docs/images/report_chromium.png (the report test's run, in chromium)
 #   make calibrate-presence - refit P(present) of postprocess.rule=presence on the dev sets (track_dev, real_dev)
 #   make bench-long - the Ego4D-shaped long-clip bench (speed, memory, 1 vs 2 workers, early stop) -> bench/results/long.json
+#   make bench-fast - the opt-in fast GLM (glm.response_norm=taps) on the dev sets and the long clips
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -57,6 +58,17 @@ bench-real: $(STAMP)
 .PHONY: bench-long
 bench-long: $(STAMP)
 	$(BIN)/python bench/run_all.py --only long
+
+# the opt-in fast GLM (glm.response_norm=taps) against the default on the dev and held-out sets, and the long-clip
+# bench's `fast` part: the old code and the fast settings in one run, merged into long.json (~1.5 h on 2 cores)
+FAST_SETS := synth_dev real_dev track_dev real_heldout track_heldout
+
+.PHONY: bench-fast
+bench-fast: $(STAMP)
+	for s in $(FAST_SETS); do $(BIN)/python bench/bench_predict.py --workers 2 --dataset $$s \
+		--variants eagle eagle_presence glm_taps eagle_presence_glm_taps \
+		--json bench/results/predict_$${s}_glm_taps.json || exit 1; done
+	$(BIN)/python bench/bench_long.py --parts fast --json bench/results/long.json --merge
 
 QUICK_OUT := $(if $(filter 1,$(UPDATE)),bench/results,bench/results/quick)
 

@@ -15,7 +15,12 @@ worker and the cost per frame step, so that a cost growing with clip length show
 come from the per-query records, the backbone's from the feature precompute (docs/benchmarks.md turns
 them into a cost model).
 
-Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early] [--json F] [--merge]
+Part `fast` (not in the default run): the old code again, then the opt-in fast settings
+(`glm.response_norm=taps`, and that with `backbone.feature_dtype=float16`), `--workers 2`, with their speed-up
+against the old code of the same run and the queries whose windows and boxes stay the old code's.
+
+Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early,fast] [--json F]
+[--merge]
 (`make bench-long` = bench/run_all.py --only long: the table, and bench/results/long.json)
 """
 
@@ -181,6 +186,9 @@ def max_score_diff(a: Path, b: Path) -> float:
 EGO4D_VAL_QUERIES = 4500  # the issue's figure for the Ego4D VQ2D val split
 PRESENCE = ["--set", "fusion.presence=query_match", "--set", "postprocess.rule=presence"]
 EARLY = [*PRESENCE, "--set", "schedule.early_stop=true"]
+# the opt-in fast settings: the GLM resamples its filter's tap maps (glm.response_norm=taps); float16 features
+FAST = ["--set", "glm.response_norm=taps"]
+FAST_F16 = [*FAST, "--set", "backbone.feature_dtype=float16"]
 
 
 def _fresh(out: Path) -> Path:
@@ -221,6 +229,16 @@ def cost_model(res: dict, unique: int, queries: int, workers: int) -> list[dict]
     return [{"bench": BENCH, "set": "ego4d", "run": "store", "metric": k, "value": float(v)} for k, v in rows]
 
 
+def speed_set(root: Path, quick: bool) -> tuple[Path, dict, Path]:
+    """The speed parts' set (made or reused under root), its row fields, and the old code exported there."""
+    clips, frames = (2, "600-900") if quick else (CLIPS, None)
+    ds = make_set(root, "ego4d", clips, frames, SEED)
+    meta = json.loads((ds / "dataset.json").read_text())
+    kw = {"clips": clips, "clip_frames": [c["num_frames"] for c in meta["clips"]],
+          "queries": meta["num_queries"], "unique_frames": unique_frames(ds), "seed": SEED}
+    return ds, kw, export_commit(BEFORE_COMMIT, root / "before_code")
+
+
 def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = ("speed", "scaling", "early")
         ) -> list[dict]:
     rows: list[dict] = []
@@ -235,12 +253,7 @@ def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = 
 
     try:
         if "speed" in parts:
-            clips, frames = (2, "600-900") if quick else (CLIPS, None)
-            ds = make_set(root, "ego4d", clips, frames, SEED)
-            meta = json.loads((ds / "dataset.json").read_text())
-            kw = {"clips": clips, "clip_frames": [c["num_frames"] for c in meta["clips"]],
-                  "queries": meta["num_queries"], "unique_frames": unique_frames(ds), "seed": SEED}
-            before_code = export_commit(BEFORE_COMMIT, root / "before_code")
+            ds, kw, before_code = speed_set(root, quick)
             runs, results = {}, {}
             plan = (("before", 2, before_code), ("store", 2, None), ("store_w1", 1, None))
             for name, workers, code in plan:
@@ -263,6 +276,30 @@ def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = 
                      for k, v in checks.items()]
             rows += cost_model(results["store"], kw["unique_frames"], kw["queries"], 2)
             print(checks, file=sys.stderr)
+        if "fast" in parts:  # the opt-in fast settings against the old code, in one run of their own
+            ds, kw, before_code = speed_set(root, quick)
+            kw["workers"] = 2
+            runs, results = {}, {}
+            for name, extra, code in (("before", [], before_code), ("taps", FAST, None),
+                                      ("taps_float16", FAST_F16, None)):
+                out = _fresh(root / f"pred_fast_{name}.json")
+                res = predict(ds, out, 2, extra, code)
+                runs[name], results[name] = out, res
+                rows += _metric_rows("ego4d_fast", name, res, kw)
+                report(name, res)
+            from bench_float16 import compare_predictions
+
+            fast_checks: dict[str, float] = {}
+            for name in ("taps", "taps_float16"):
+                same = compare_predictions(runs["before"], runs[name])
+                fast_checks[f"{name}.speedup_wall_vs_before"] = (results[name]["frames_per_wall_s"]
+                                                            / results["before"]["frames_per_wall_s"])
+                fast_checks[f"{name}.before_same_windows"] = same["same_window"]
+                fast_checks[f"{name}.before_same_boxes"] = same["same_boxes"]
+            fast_checks["before_queries"] = float(kw["queries"])
+            rows += [{"bench": BENCH, "set": "ego4d_fast", "metric": k, "value": float(v)}
+                     for k, v in fast_checks.items()]
+            print(fast_checks, file=sys.stderr)
         if "scaling" in parts:
             for n in (SCALING_FRAMES[:1] if quick else SCALING_FRAMES):
                 one = make_set(root, f"len{n}", 1, str(n), SEED + n)
@@ -295,7 +332,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--keep", type=Path, default=None, help="work folder kept (and reused by a rerun)")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--parts", default="speed,scaling,early", help="comma list of speed, scaling, early")
+    ap.add_argument("--parts", default="speed,scaling,early",
+                    help="comma list of speed, scaling, early, fast (opt-in fast settings, not by default)")
     ap.add_argument("--merge", action="store_true",
                     help="keep the rows of --json's other sets and replace only those of the parts run now")
     a = ap.parse_args()
@@ -306,11 +344,12 @@ def main() -> None:
 
         from eagle_cli.utils.io import atomic_write_json
 
-        out = {"bench": BENCH, "machine": machine(), "wall_s": time.perf_counter() - t0, "rows": rows,
-               "date": time.strftime("%Y-%m-%d")}
+        # the layout bench/run_all.py writes (`make bench-long`): a merge then rewrites only what it measured
+        out = {"bench": Path(__file__).stem, "machine": machine(), "wall_s": time.perf_counter() - t0,
+               "rows": rows, "date": time.strftime("%Y-%m-%d")}
         if a.merge and a.json.exists():
             out = merge_rows(json.loads(a.json.read_text()), out)
-        atomic_write_json(a.json, out, indent=1)
+        atomic_write_json(a.json, out, indent=2)
 
 
 def merge_rows(old: dict, new: dict) -> dict:

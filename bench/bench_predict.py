@@ -38,6 +38,10 @@ VARIANTS: dict[str, list[str]] = {
     # the same with the early stop of the backward scan (schedule.early_stop)
     "eagle_presence_early": ["fusion.presence=query_match", "postprocess.rule=presence",
                              "schedule.early_stop=true"],
+    # the GLM response normalised on the filter's tap maps instead of the features (glm.response_norm)
+    "glm_taps": ["glm.response_norm=taps"],
+    "eagle_presence_glm_taps": ["fusion.presence=query_match", "postprocess.rule=presence",
+                                "glm.response_norm=taps"],
     "no_amm_memory": ["amm.enabled=false"],
     "no_glm_memory": ["glm.enabled=false"],
     "amm_query_fifo": ["amm.query_permanent=false"],
@@ -77,7 +81,7 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
 }
 # variants paired against another than EAGLE's default (what the one switch changes)
-PAIRED_WITH = {"eagle_presence_early": "eagle_presence"}
+PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence"}
 QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 

@@ -184,6 +184,13 @@ class GLMConfig(_Section):
     max_factor: float = Field(
         2.0, gt=0, description="largest feature resampling factor (caps the cost for small targets)"
     )
+    response_norm: Literal["features", "taps"] = Field(
+        "features",
+        description="the response at each scale keeps the RMS cell norm of what is resampled: 'features' "
+        "resamples the C-channel frame features (exact, the cost grows with C), 'taps' the k x k tap maps "
+        "of the filter (the same correlation, since the channel sum commutes with resampling; only the "
+        "norm is then the taps' own, and the resampling is C / k^2 times cheaper)",
+    )
     sample_cells: int = Field(
         60,
         ge=1,

@@ -107,6 +107,9 @@ def fill(token: str, where: str) -> str:
             return format(node, parts[2])
         if len(parts) == 2 and parts[1] == "date":
             return str(results(parts[0])["date"])
+        if len(parts) == 2 and parts[1].startswith("date|set="):  # when one set of a merged file was measured
+            data = results(parts[0])
+            return str(data.get("set_dates", {}).get(parts[1].split("=", 1)[1], data["date"]))
         if len(parts) == 3:
             return format(result_value(parts[0], parts[1]), parts[2])
     except (KeyError, ValueError) as exc:

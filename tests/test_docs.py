@@ -35,6 +35,16 @@ def test_numbers_come_from_the_results_files(monkeypatch):
     assert "12.3 % of the ground-truth frames" in build_docs.render(REPO / "docs" / "src" / "README.md")[1]
 
 
+def test_a_merged_results_file_dates_each_set(monkeypatch):
+    """`{{ NAME:date|set=S }}` is the date set S was measured on (bench_long --merge keeps `set_dates`), the
+    file's own date for a set it does not list."""
+    monkeypatch.setattr(build_docs, "results", lambda name: {"date": "2026-12-25", "rows": [],
+                                                             "set_dates": {"old": "2026-12-01"}})
+    assert build_docs.fill("long:date|set=old", "x.md") == "2026-12-01"
+    assert build_docs.fill("long:date|set=new", "x.md") == "2026-12-25"
+    assert build_docs.fill("long:date", "x.md") == "2026-12-25"
+
+
 def test_unknown_placeholders_are_errors(tmp_path):
     with pytest.raises(build_docs.DocsError, match="expected one row"):
         build_docs.fill("predict_synth42:no.such.metric:.1f", "x.md")

@@ -102,3 +102,75 @@ def test_one_filter_correlation_by_taps_matches_a_brute_force_sum() -> None:
     ref_f, ref_w = f.detach().clone().requires_grad_(), filt.detach().clone().requires_grad_()
     torch.nn.functional.conv2d(ref_f, ref_w, padding=2).square().sum().backward()
     assert torch.allclose(f.grad, ref_f.grad, atol=1e-4) and torch.allclose(filt.grad, ref_w.grad, atol=1e-4)
+
+
+def test_tap_maps_then_shifted_sum_is_the_correlation() -> None:
+    # against the same float64 hand sum, for one and for several filters (D > 1), odd and even k
+    from eagle_cli.model.learners.filters import correlate_taps, tap_maps
+
+    g = torch.Generator().manual_seed(5)
+    for n, c, h, w, d, k, p in [(1, 5, 7, 9, 1, 4, 2), (2, 3, 6, 6, 2, 3, 1), (1, 4, 5, 8, 3, 2, 0)]:
+        f = torch.randn(n, c, h, w, generator=g)
+        filt = torch.randn(d, c, k, k, generator=g)
+        fp = torch.nn.functional.pad(f, (p, p, p, p)).double()
+        ho, wo = h + 2 * p - k + 1, w + 2 * p - k + 1
+        ref = torch.zeros(n, d, ho, wo, dtype=torch.float64)
+        for o in range(d):
+            for i in range(k):
+                for j in range(k):
+                    tap = filt[o, :, i, j].double()[None, :, None, None]
+                    ref[:, o] += (tap * fp[:, :, i:i + ho, j:j + wo]).sum(1)
+        taps = tap_maps(f, filt)
+        assert taps.shape == (n, d * k * k, h, w)
+        assert torch.allclose(correlate_taps(taps, k, p).double(), ref, rtol=1e-5, atol=1e-5)
+
+
+def _glm_with_filter(mode: str, c: int, factor: float) -> LocalisationModel:
+    glm = LocalisationModel(GLMConfig(scales=(0.75, 1.0, 1.33), response_norm=mode), stride=4)
+    glm.c = torch.randn(1, c, 4, 4, generator=torch.Generator().manual_seed(11))
+    glm.query_factor, glm.query_size, glm.h_ref = factor, 4.0 / factor, 1.0
+    return glm
+
+
+def test_glm_taps_response_is_the_resampled_correlation_with_the_taps_norm_kept() -> None:
+    """response_norm=taps: at each scale the raw map is conv2d of the resampled features (no norm) times
+    rms(taps) / rms(resampled taps), the taps being conv2d's per-tap channel sums; computed here with
+    conv2d and F.interpolate, and compared on the native grid through the features mode, which differs
+    from it only by that scalar over its own rms ratio."""
+    import torch.nn.functional as F
+
+    from eagle_cli.model.memories.glm import rms_cell_norm
+
+    g = torch.Generator().manual_seed(7)
+    x = F.avg_pool2d(torch.randn(2, 6, 30, 26, generator=g).relu(), 3, 1, 1)
+    for factor in (0.5, 1.6):
+        feat_mode = _glm_with_filter("features", 6, factor)
+        taps_mode = _glm_with_filter("taps", 6, factor)
+        a, b = feat_mode.respond(x), taps_mode.respond(x)
+        # the same scale grid; per frame and scale the two responses differ by one positive scalar
+        c = taps_mode.c
+        taps = torch.stack([F.conv2d(x, c[:, :, i:i + 1, j:j + 1]) for i in range(4) for j in range(4)], 1)
+        taps = taps[:, :, 0]
+        ratios = []
+        for rho in (0.75, 1.0, 1.33):
+            fac = min(factor * rho, max(2.0, factor))
+            size = (max(4, round(30 * fac)), max(4, round(26 * fac)))
+            xr = F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=fac < 1)
+            tr = F.interpolate(taps, size=size, mode="bilinear", align_corners=False, antialias=fac < 1)
+            k_feat = rms_cell_norm(x) / rms_cell_norm(xr)
+            k_taps = rms_cell_norm(taps) / rms_cell_norm(tr)
+            peak = F.conv2d(xr, c, padding=2).flatten(1).max(1).values
+            ratios.append((k_feat * peak, k_taps * peak))
+        want_a = torch.stack([r[0] for r in ratios], 1).max(1).values
+        want_b = torch.stack([r[1] for r in ratios], 1).max(1).values
+        assert torch.allclose(a.raw_peak, want_a, rtol=1e-4)
+        assert torch.allclose(b.raw_peak, want_b, rtol=1e-4)
+        assert not torch.allclose(a.raw_peak, b.raw_peak, rtol=1e-4)  # the norms do differ
+
+
+def test_glm_taps_mode_equals_features_mode_without_resampling() -> None:
+    # at factor 1 nothing is resampled, so neither norm applies: the two modes give the same maps
+    x = torch.randn(1, 5, 20, 20, generator=torch.Generator().manual_seed(9))
+    a = _glm_with_filter("features", 5, 1.0).respond(x, scales=(1.0,))
+    b = _glm_with_filter("taps", 5, 1.0).respond(x, scales=(1.0,))
+    assert torch.allclose(a.raw, b.raw, rtol=1e-5, atol=1e-6) and torch.equal(a.scale, b.scale)

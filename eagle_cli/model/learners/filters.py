@@ -31,22 +31,38 @@ def apply_filter(feat: torch.Tensor, filt: torch.Tensor, padding: int | None = N
 
 
 def correlate_by_taps(feat: torch.Tensor, filt: torch.Tensor, padding: int) -> torch.Tensor:
-    """`F.conv2d(feat, filt, padding=padding)` as one matrix product over the channels, (D k k, C) x
-    (C, H' W') for the zero-padded map, and a shifted sum of its k x k tap maps. The same correlation up
-    to float rounding (about 1e-6 relative), and 4-5x faster on a CPU for one output channel (the GLM's
-    filter), which the convolution kernels handle poorly; (N, C, H, W) x (D, C, k, k) -> (N, D, Ho, Wo)."""
-    n, c = feat.shape[:2]
+    """`F.conv2d(feat, filt, padding=padding)` as one matrix product over the channels (`tap_maps`) and a
+    shifted sum of the k x k tap maps (`correlate_taps`). The same correlation up to float rounding (about
+    1e-6 relative), and 4-5x faster on a CPU for one output channel (the GLM's filter), which the
+    convolution kernels handle poorly; (N, C, H, W) x (D, C, kh, kw) -> (N, D, Ho, Wo)."""
+    xp = F.pad(feat, (padding,) * 4) if padding else feat  # taps of the zero-padded map: padding 0 after
+    return correlate_taps(tap_maps(xp, filt), tuple(filt.shape[-2:]), 0)
+
+
+def tap_maps(feat: torch.Tensor, filt: torch.Tensor) -> torch.Tensor:
+    """(N, C, H, W) x (D, C, kh, kw) -> (N, D kh kw, H, W): the map of each filter tap summed over the
+    channels, one matrix product. The channel sum commutes with any spatial linear map, so the taps of a
+    resampled map are the resampled taps."""
+    n, c, h, w = feat.shape
     d, _, kh, kw = filt.shape
-    xp = F.pad(feat, (padding,) * 4) if padding else feat
-    hp, wp = xp.shape[-2:]
+    taps = torch.matmul(filt.permute(0, 2, 3, 1).reshape(d * kh * kw, c), feat.reshape(n, c, h * w))
+    return taps.view(n, d * kh * kw, h, w)
+
+
+def correlate_taps(taps: torch.Tensor, kernel: int | tuple[int, int], padding: int) -> torch.Tensor:
+    """(N, D kh kw, H, W) tap maps (`tap_maps`) -> (N, D, H+2p-kh+1, W+2p-kw+1): the zero-padded shifted
+    sum, i.e. the correlation of the features the taps came from with the filter."""
+    kh, kw = (kernel, kernel) if isinstance(kernel, int) else kernel
+    n, dkk, h, w = taps.shape
+    xp = F.pad(taps, (padding,) * 4) if padding else taps
+    hp, wp = h + 2 * padding, w + 2 * padding
+    xp = xp.view(n, dkk // (kh * kw), kh, kw, hp, wp)
     ho, wo = hp - kh + 1, wp - kw + 1
-    taps = torch.matmul(filt.permute(0, 2, 3, 1).reshape(d * kh * kw, c), xp.reshape(n, c, hp * wp))
-    taps = taps.view(n, d, kh, kw, hp, wp)
-    out = taps[:, :, 0, 0, :ho, :wo].clone()
+    out = xp[:, :, 0, 0, :ho, :wo].clone()
     for i in range(kh):
         for j in range(kw):
             if i or j:
-                out = out + taps[:, :, i, j, i : i + ho, j : j + wo]
+                out = out + xp[:, :, i, j, i : i + ho, j : j + wo]
     return out
 
 

@@ -31,7 +31,13 @@ import torch
 import torch.nn.functional as F
 
 from eagle_cli.config import GLMConfig
-from eagle_cli.model.learners.filters import apply_filter, default_padding, filter_output_offset
+from eagle_cli.model.learners.filters import (
+    apply_filter,
+    correlate_taps,
+    default_padding,
+    filter_output_offset,
+    tap_maps,
+)
 from eagle_cli.model.learners.residuals import GLMResidual
 from eagle_cli.model.learners.steepest_descent import (
     DescentResult,
@@ -289,14 +295,20 @@ class LocalisationModel:
         b, _, hn, wn = feats.shape
         maps, peaks, rhos = [], [], []
         done: dict[float, tuple[torch.Tensor, torch.Tensor]] = {}
-        rms_in = rms_cell_norm(feats)
+        # 'taps': resample the filter's k x k tap maps instead of the C feature channels
+        taps = tap_maps(feats, self.c) if self.cfg.response_norm == "taps" else None
+        rms_in = rms_cell_norm(feats if taps is None else taps)
         for rho in self.cfg.scales if scales is None else scales:
             # cap the map size (small targets): the response is then computed slightly coarser
             factor = min(self.query_factor * rho, max(self.cfg.max_factor, self.query_factor))
             rhos.append(factor / self.query_factor)
             if factor not in done:  # capped scales share one factor: the same map, computed once
-                fr, fy, fx = resample_features(feats, factor, rms_in)
-                h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
+                if taps is None:
+                    fr, fy, fx = resample_features(feats, factor, rms_in)
+                    h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
+                else:
+                    tr, fy, fx = resample_features(taps, factor, rms_in)
+                    h = correlate_taps(tr, self.k, self.p)
                 ho, wo = h.shape[-2:]
                 off = filter_output_offset(self.k, self.p)
                 # native cell centres -> output indices of the resampled map
