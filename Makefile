@@ -8,7 +8,7 @@
 #   make regression-update - rerun the CI regression pipeline, rewrite its baseline and the docs that quote it
 #   make report-screenshot - rebuild docs/images/report_chromium.png (the report test's run, in chromium)
 #   make calibrate-presence - refit P(present) of postprocess.rule=presence on the dev sets (track_dev, real_dev)
-#   make bench-long - the Ego4D-shaped long-clip bench (speed, memory, 1 vs 2 workers, early stop) -> bench/results/long.json
+#   make bench-long - the Ego4D-shaped long-clip bench (speed, memory, 1 vs 2 workers, early stop, fast settings) -> bench/results/long.json
 #   make bench-fast - the opt-in fast GLM (glm.response_norm=taps) on the dev sets and the long clips
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -54,7 +54,7 @@ bench-real: $(STAMP)
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset real_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_real_heldout_presence.json
 	$(BIN)/python bench/bench_predict.py --workers 2 --variants eagle eagle_presence --json bench/results/predict_synth42_presence.json
 
-# the Ego4D-shaped long-clip bench alone (bench/bench_long.py -> bench/results/long.json, ~1 h on 2 cores)
+# the Ego4D-shaped long-clip bench alone (bench/bench_long.py -> bench/results/long.json, ~1.3 h on 2 cores)
 .PHONY: bench-long
 bench-long: $(STAMP)
 	$(BIN)/python bench/run_all.py --only long

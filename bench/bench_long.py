@@ -15,9 +15,9 @@ worker and the cost per frame step, so that a cost growing with clip length show
 come from the per-query records, the backbone's from the feature precompute (docs/benchmarks.md turns
 them into a cost model).
 
-Part `fast` (not in the default run): the old code again, then the opt-in fast settings
-(`glm.response_norm=taps`, and that with `backbone.feature_dtype=float16`), `--workers 2`, with their speed-up
-against the old code of the same run and the queries whose windows and boxes stay the old code's.
+Part `fast`: the old code again, then the opt-in fast settings (`glm.response_norm=taps`, and that with
+`backbone.feature_dtype=float16`), `--workers 2`, with their speed-up against the old code of the same run and
+the queries whose windows and boxes stay the old code's (`make bench-fast` reruns this part alone, merged).
 
 Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early,fast] [--json F]
 [--merge]
@@ -239,8 +239,8 @@ def speed_set(root: Path, quick: bool) -> tuple[Path, dict, Path]:
     return ds, kw, export_commit(BEFORE_COMMIT, root / "before_code")
 
 
-def run(quick: bool = False, keep: Path | None = None, parts: tuple[str, ...] = ("speed", "scaling", "early")
-        ) -> list[dict]:
+def run(quick: bool = False, keep: Path | None = None,
+        parts: tuple[str, ...] = ("speed", "scaling", "early", "fast")) -> list[dict]:
     rows: list[dict] = []
     tmp_ctx = tempfile.TemporaryDirectory(prefix="bench_long_")
     root = Path(tmp_ctx.name) if keep is None else keep
@@ -332,8 +332,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--keep", type=Path, default=None, help="work folder kept (and reused by a rerun)")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--parts", default="speed,scaling,early",
-                    help="comma list of speed, scaling, early, fast (opt-in fast settings, not by default)")
+    ap.add_argument("--parts", default="speed,scaling,early,fast",
+                    help="comma list of speed, scaling, early, fast (the opt-in fast settings)")
     ap.add_argument("--merge", action="store_true",
                     help="keep the rows of --json's other sets and replace only those of the parts run now")
     a = ap.parse_args()
