@@ -296,21 +296,19 @@ class LocalisationModel:
         maps, peaks, rhos = [], [], []
         done: dict[float, tuple[torch.Tensor, torch.Tensor]] = {}
         # 'taps': resample the filter's k x k tap maps instead of the C feature channels
-        taps = tap_maps(feats, self.c) if self.cfg.response_norm == "taps" else None
-        rms_in = rms_cell_norm(feats if taps is None else taps)
+        taps = self.cfg.response_norm == "taps"
+        src = tap_maps(feats, self.c) if taps else feats
+        rms_in = rms_cell_norm(src)
+        off = filter_output_offset(self.k, self.p)
         for rho in self.cfg.scales if scales is None else scales:
             # cap the map size (small targets): the response is then computed slightly coarser
             factor = min(self.query_factor * rho, max(self.cfg.max_factor, self.query_factor))
             rhos.append(factor / self.query_factor)
             if factor not in done:  # capped scales share one factor: the same map, computed once
-                if taps is None:
-                    fr, fy, fx = resample_features(feats, factor, rms_in)
-                    h = apply_filter(fr, self.c, self.p)  # (B, 1, ho, wo)
-                else:
-                    tr, fy, fx = resample_features(taps, factor, rms_in)
-                    h = correlate_taps(tr, self.k, self.p)
+                fr, fy, fx = resample_features(src, factor, rms_in)
+                # (B, 1, ho, wo)
+                h = correlate_taps(fr, self.k, self.p) if taps else apply_filter(fr, self.c, self.p)
                 ho, wo = h.shape[-2:]
-                off = filter_output_offset(self.k, self.p)
                 # native cell centres -> output indices of the resampled map
                 iy = (torch.arange(hn, dtype=feats.dtype) + 0.5) * fy - off
                 ix = (torch.arange(wn, dtype=feats.dtype) + 0.5) * fx - off
