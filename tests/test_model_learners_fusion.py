@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from eagle_cli.model.fusion import candidate_peaks, mask_from_probability, weight_free_fusion
+from eagle_cli.model.fusion import candidate_peaks, mask_from_probability, max_filter, weight_free_fusion
 from eagle_cli.model.memories.label_encoder import (
     LearnedMaskEncoder,
     WeightFreeLabelEncoder,
@@ -78,6 +78,33 @@ def test_empty_mask_gives_nan_box_and_max_probability() -> None:
     out = mask_from_probability(prob, 0.5, 0.6)
     assert np.isnan(out.box).all() and np.isnan(out.center).all()
     assert out.s_conf == pytest.approx(0.45) and out.p_max == pytest.approx(0.45) and out.p_lambda == 0.0
+
+
+def _window_max_brute(a: np.ndarray, k: int) -> np.ndarray:
+    """The max over rows i - k // 2 .. i - k // 2 + k - 1 (and the same for columns), inside the map."""
+    h, w = a.shape
+    out = np.empty_like(a)
+    for i in range(h):
+        for j in range(w):
+            r0, c0 = max(0, i - k // 2), max(0, j - k // 2)
+            out[i, j] = a[r0 : i - k // 2 + k, c0 : j - k // 2 + k].max()
+    return out
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 5, 9, 16, 23])
+def test_max_filter_is_the_window_max(k: int) -> None:
+    rng = np.random.default_rng(k)
+    for shape in [(7, 11), (23, 5), (1, 9)]:
+        a = rng.random(shape).astype(np.float32)
+        a[0, 0] = a.max()  # a tie with the window's max elsewhere
+        want = _window_max_brute(a, k)
+        got = max_filter(torch.from_numpy(a), k)
+        assert got.shape == a.shape and got.dtype == torch.float32
+        np.testing.assert_array_equal(got.numpy(), want)
+        # the autograd path (max pooling) gives the same values, negative maps included
+        neg = torch.from_numpy(-a).requires_grad_(True)
+        np.testing.assert_array_equal(max_filter(neg, k).detach().numpy(), _window_max_brute(-a, k))
+        np.testing.assert_array_equal(max_filter(torch.from_numpy(-a), k).numpy(), _window_max_brute(-a, k))
 
 
 def test_candidate_peaks_are_the_local_maxima_strongest_first() -> None:

@@ -54,6 +54,20 @@ from torch import nn
 RESIDUAL_EPS = 1e-4
 
 
+def max_filter(cell_map: torch.Tensor, k: int) -> torch.Tensor:
+    """(H, W) map -> (H, W): the max over the k x k window centred on each cell (for an even k the window
+    reaches k // 2 cells back and k // 2 - 1 on), cells outside the map ignored: F.max_pool2d with stride 1
+    and padding k // 2, cut to (H, W). On a CPU map without autograd this is OpenCV's dilation, the same
+    values (a max is exact) at a hundredth of the cost of the pooling op on one small map."""
+    if cell_map.requires_grad or cell_map.device.type != "cpu" or cell_map.dtype not in (torch.float32,
+                                                                                         torch.float64):
+        h, w = cell_map.shape
+        return F.max_pool2d(cell_map[None, None], k, stride=1, padding=k // 2)[0, 0, :h, :w]
+    arr = np.ascontiguousarray(cell_map.detach().numpy())
+    out = cv2.dilate(arr, np.ones((k, k), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    return torch.from_numpy(out.reshape(arr.shape))
+
+
 def weight_free_fusion(
     amm_fg: torch.Tensor,
     glm_score: torch.Tensor,
@@ -66,8 +80,7 @@ def weight_free_fusion(
     for i in range(amm_fg.shape[0]):
         k = int(2 * round(0.5 * float(size_cells[i])) + 1)
         k = max(1, min(k, 2 * max(amm_fg.shape[-2:]) - 1))
-        spread = F.max_pool2d(glm_score[i][None, None], k, stride=1, padding=k // 2)[0, 0]
-        spread = spread[: amm_fg.shape[-2], : amm_fg.shape[-1]]
+        spread = max_filter(glm_score[i], k)[: amm_fg.shape[-2], : amm_fg.shape[-1]]
         if mode == "product":
             out[i] = amm_fg[i] * spread
         else:
@@ -137,9 +150,7 @@ def candidate_peaks(p_cells: np.ndarray, k: int, nms: int = 5, min_value: float 
     """(H, W) cell map -> (n, 2) int cells (row, col) of its n <= k strongest local maxima, strongest
     first: cells equal to the max over their nms x nms neighbourhood and above min_value (ties in a
     flat top all count; the caller's components merge them)."""
-    t = torch.from_numpy(np.ascontiguousarray(p_cells, dtype=np.float32))[None, None]
-    h, w = p_cells.shape
-    local = F.max_pool2d(t, nms, stride=1, padding=nms // 2)[0, 0, :h, :w].numpy()
+    local = max_filter(torch.from_numpy(np.ascontiguousarray(p_cells, dtype=np.float32)), nms).numpy()
     ys, xs = np.nonzero((p_cells >= local) & (p_cells > min_value))
     order = np.argsort(-p_cells[ys, xs], kind="stable")[:k]
     return np.stack([ys[order], xs[order]], axis=1).astype(np.int64)
