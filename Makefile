@@ -70,6 +70,15 @@ bench-fast: $(STAMP)
 		--json bench/results/predict_$${s}_glm_taps.json || exit 1; done
 	$(BIN)/python bench/bench_long.py --parts fast --json bench/results/long.json --merge
 
+# float16 features (the default) against float32 on the dev and held-out sets and the synth bench, paired
+# (~45 min on 2 cores)
+.PHONY: bench-float16
+bench-float16: $(STAMP)
+	for s in $(FAST_SETS); do $(BIN)/python bench/bench_predict.py --workers 2 --dataset $$s \
+		--variants eagle float32 eagle_presence eagle_presence_float32 \
+		--json bench/results/predict_$${s}_float16.json || exit 1; done
+	$(BIN)/python bench/bench_predict.py --workers 2 --variants eagle float32 --json bench/results/predict_synth42_float16.json
+
 QUICK_OUT := $(if $(filter 1,$(UPDATE)),bench/results,bench/results/quick)
 
 bench-quick: $(STAMP)

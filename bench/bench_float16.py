@@ -1,4 +1,4 @@
-"""float16 features (a benchmark, not a test): `backbone.feature_dtype=float16` against the float32 default.
+"""float16 features (a benchmark, not a test): `backbone.feature_dtype=float16` (the default) against float32.
 
 The disk feature store holds 2.8 MB per frame in float32 (MobileNetV2 s4+s8 at 448), 6.7 GB for a clip of
 2,400 frames; float16 halves that and the in-memory blocks, and rounds every feature. Two measurements:
@@ -26,7 +26,9 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 BENCH = "float16"
+# both named, so the comparison does not depend on which one is the default
 F16 = ["--set", "backbone.feature_dtype=float16"]
+F32 = ["--set", "backbone.feature_dtype=float32"]
 
 
 def predictions_by_query(path: Path) -> dict[tuple[str, int, str], dict]:
@@ -62,7 +64,7 @@ def compare_predictions(a: Path, b: Path) -> dict[str, float]:
 def gate_rows(root: Path) -> list[dict]:
     from tests.regression_gate import GATED, run_pipeline, within
 
-    ref = run_pipeline(root, (), methods=("eagle",), out_name="float32")
+    ref = run_pipeline(root, ("backbone.feature_dtype=float32",), methods=("eagle",), out_name="float32")
     got = run_pipeline(root, ("backbone.feature_dtype=float16",), methods=("eagle",), out_name="float16")
     rows, moved, gated = [], 0, 0
     for group, keys in GATED.items():
@@ -90,7 +92,7 @@ def ego4d_rows(root: Path, quick: bool) -> list[dict]:
     ds = make_set(root, f"len{n}", 1, str(n), SEED + n)  # the long-clip bench's clip of this length
     rows = []
     outs = {}
-    for name, extra in (("float32", []), ("float16", F16)):
+    for name, extra in (("float32", F32), ("float16", F16)):
         out = _fresh(root / f"pred_f16bench_{name}.json")
         res = predict(ds, out, 2, extra)
         outs[name] = out

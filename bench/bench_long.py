@@ -8,16 +8,19 @@ a fresh process tree whose per-process peak RSS is sampled:
   and run from there): one clip per worker, features in a per-process LRU of 2 GB, the per-step kernels of
   then;
 - `store`: the default, the disk feature store shared by all workers, queries spread over them;
-- `store_w1`: the same with one worker, whose prediction file must be byte-identical to `store`'s.
+- `store_w1`: the same with one worker, whose prediction file must be byte-identical to `store`'s;
+- `store_float32`: the default with `backbone.feature_dtype=float32` (the features kept exact): what the
+  default's float16 rounding moves, and its speed.
 
 Also, one clip each of 600, 1,200 and 2,400 frames (3-6 query sets) with the default: the peak RSS per
 worker and the cost per frame step, so that a cost growing with clip length shows. Per-stage CPU costs
 come from the per-query records, the backbone's from the feature precompute (docs/benchmarks.md turns
 them into a cost model).
 
-Part `fast`: the old code again, then the opt-in fast settings (`glm.response_norm=taps`, and that with
-`backbone.feature_dtype=float16`), `--workers 2`, with their speed-up against the old code of the same run and
-the queries whose windows and boxes stay the old code's (`make bench-fast` reruns this part alone, merged).
+Part `fast`: the opt-in fast GLM (`glm.response_norm=taps`, on the default float16 features), `--workers 2`,
+with its speed-up against the old code of the same run and the queries whose windows and boxes stay the old
+code's. With `speed` in the same run it reuses that part's run of the old code; alone (`make bench-fast`
+reruns it, merged) it runs the old code again.
 
 Usage: python bench/bench_long.py [--quick] [--keep DIR] [--parts speed,scaling,early,fast] [--json F]
 [--merge]
@@ -186,9 +189,10 @@ def max_score_diff(a: Path, b: Path) -> float:
 EGO4D_VAL_QUERIES = 4500  # the issue's figure for the Ego4D VQ2D val split
 PRESENCE = ["--set", "fusion.presence=query_match", "--set", "postprocess.rule=presence"]
 EARLY = [*PRESENCE, "--set", "schedule.early_stop=true"]
-# the opt-in fast settings: the GLM resamples its filter's tap maps (glm.response_norm=taps); float16 features
+# the opt-in fast setting: the GLM resamples its filter's tap maps (glm.response_norm=taps)
 FAST = ["--set", "glm.response_norm=taps"]
-FAST_F16 = [*FAST, "--set", "backbone.feature_dtype=float16"]
+# the features kept exact (the default rounds them to float16)
+F32 = ["--set", "backbone.feature_dtype=float32"]
 
 
 def _fresh(out: Path) -> Path:
@@ -251,17 +255,20 @@ def run(quick: bool = False, keep: Path | None = None,
               f"{res['frames_per_cpu_s']:.1f} per CPU-s, peak RSS {res['peak_rss_mib']:.0f} MiB, "
               + ", ".join(f"{k} {v:.3f}" for k, v in res["metrics"].items()), file=sys.stderr)
 
+    before: tuple[Path, dict] | None = None  # the old code's run of the speed part, reused by the fast part
     try:
         if "speed" in parts:
             ds, kw, before_code = speed_set(root, quick)
             runs, results = {}, {}
-            plan = (("before", 2, before_code), ("store", 2, None), ("store_w1", 1, None))
-            for name, workers, code in plan:
+            plan = (("before", 2, [], before_code), ("store", 2, [], None), ("store_w1", 1, [], None),
+                    ("store_float32", 2, F32, None))
+            for name, workers, extra, code in plan:
                 out = _fresh(root / f"pred_{name}.json")
-                res = predict(ds, out, workers, [], code)
+                res = predict(ds, out, workers, extra, code)
                 runs[name], results[name] = out, res
                 rows += _metric_rows("ego4d", name, res, {**kw, "workers": workers})
                 report(name, res)
+            before = (runs["before"], results["before"])
             from bench_float16 import compare_predictions
 
             same = compare_predictions(runs["before"], runs["store"])
@@ -272,6 +279,13 @@ def run(quick: bool = False, keep: Path | None = None,
                       "before_max_score_diff": max_score_diff(runs["before"], runs["store"]),
                       "speedup_wall_vs_before": results["store"]["frames_per_wall_s"]
                       / results["before"]["frames_per_wall_s"]}
+            same32 = compare_predictions(runs["store_float32"], runs["store"])
+            checks |= {"float32_same_windows": same32["same_window"],
+                       "float32_same_boxes": same32["same_boxes"],
+                       "float32_max_box_diff_px": same32["max_box_diff_px"],
+                       "float32_max_score_diff": max_score_diff(runs["store_float32"], runs["store"]),
+                       "float16_speedup_wall": results["store"]["frames_per_wall_s"]
+                       / results["store_float32"]["frames_per_wall_s"]}
             rows += [{"bench": BENCH, "set": "ego4d", "metric": k, "value": float(v)}
                      for k, v in checks.items()]
             rows += cost_model(results["store"], kw["unique_frames"], kw["queries"], 2)
@@ -280,17 +294,19 @@ def run(quick: bool = False, keep: Path | None = None,
             ds, kw, before_code = speed_set(root, quick)
             kw["workers"] = 2
             runs, results = {}, {}
-            for name, extra, code in (("before", [], before_code), ("taps", FAST, None),
-                                      ("taps_float16", FAST_F16, None)):
-                out = _fresh(root / f"pred_fast_{name}.json")
-                res = predict(ds, out, 2, extra, code)
+            for name, extra, code in (("before", [], before_code), ("taps", FAST, None)):
+                if name == "before" and before is not None:
+                    out, res = before
+                else:
+                    out = _fresh(root / f"pred_fast_{name}.json")
+                    res = predict(ds, out, 2, extra, code)
                 runs[name], results[name] = out, res
                 rows += _metric_rows("ego4d_fast", name, res, kw)
                 report(name, res)
             from bench_float16 import compare_predictions
 
             fast_checks: dict[str, float] = {}
-            for name in ("taps", "taps_float16"):
+            for name in ("taps",):
                 same = compare_predictions(runs["before"], runs[name])
                 fast_checks[f"{name}.speedup_wall_vs_before"] = (results[name]["frames_per_wall_s"]
                                                             / results["before"]["frames_per_wall_s"])

@@ -42,6 +42,10 @@ VARIANTS: dict[str, list[str]] = {
     "glm_taps": ["glm.response_norm=taps"],
     "eagle_presence_glm_taps": ["fusion.presence=query_match", "postprocess.rule=presence",
                                 "glm.response_norm=taps"],
+    # features kept exact (the default rounds them to float16 once: backbone.feature_dtype)
+    "float32": ["backbone.feature_dtype=float32"],
+    "eagle_presence_float32": ["fusion.presence=query_match", "postprocess.rule=presence",
+                               "backbone.feature_dtype=float32"],
     "no_amm_memory": ["amm.enabled=false"],
     "no_glm_memory": ["glm.enabled=false"],
     "amm_query_fifo": ["amm.query_permanent=false"],
@@ -81,7 +85,8 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
 }
 # variants paired against another than EAGLE's default (what the one switch changes)
-PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence"}
+PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence",
+               "eagle_presence_float32": "eagle_presence"}
 QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
@@ -300,6 +305,11 @@ def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = 
         "hits_diff": (100 * float(dh.mean()) if dh.size else 0.0, "pts"),
         "hits_wilcoxon_p": (wilcoxon_p(dh), "p"),
     }
+    from bench_float16 import compare_predictions
+
+    same = compare_predictions(base, other)  # queries whose window (and boxes) the switch left as they were
+    values["same_window"] = (same["same_window"], "queries")
+    values["same_boxes"] = (same["same_boxes"], "queries")
     for key, label in (("stAP_25", "stap25"), ("tAP_25", "tap25")):
         mt = cmp["metrics"][key]
         values[f"{label}_diff"] = (mt["diff"], "")

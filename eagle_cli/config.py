@@ -83,9 +83,10 @@ class BackboneConfig(_Section):
     fhog_color_weight: float = Field(1.0, ge=0, description="scale of the colour channels relative to HOG")
     batch_size: int = Field(16, ge=1, description="frames per backbone call")
     feature_dtype: Literal["float32", "float16"] = Field(
-        "float32", description="precision the backbone's features are kept in between the backbone and the "
-        "memories (in-memory blocks and the disk feature store): float16 halves their memory and disk and "
-        "rounds every feature (predictions move slightly; docs/benchmarks.md); float32 keeps them exact"
+        "float16", description="precision the backbone's features are kept in between the backbone and the "
+        "memories (in-memory blocks and the disk feature store): float16 (default) halves the bytes per "
+        "frame and rounds every feature once (measured on the dev, held-out, synth and long-clip sets: every "
+        "metric equal to float32's, 1 of 303 query windows moved; docs/accuracy.md); float32 keeps them exact"
     )
 
 

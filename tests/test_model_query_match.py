@@ -156,7 +156,8 @@ def test_baseline_is_the_matcher_over_the_clip(setup):
     res = FeatureTemplateLocalizer(tcfg, backbone).localize(query)
     n = query.query_frame
     assert n > 4 and res.scores.shape == (n,)
-    raw = ClipFeatures(backbone, 8, 0).get(query.frames, list(range(n)))  # one batch, recomputed
+    # one batch, recomputed, kept in the config's dtype as the baseline keeps it
+    raw = ClipFeatures(backbone, 8, 0, tcfg.backbone.feature_dtype).get(query.frames, list(range(n)))
     scores, boxes = QueryMatcher.from_query(backbone, query, tcfg.template).match(raw)
     assert np.array_equal(res.scores, scores)  # bit-identical
     assert np.array_equal(res.boxes, boxes, equal_nan=True)
@@ -219,7 +220,7 @@ def test_eagle_presence_with_self_templates_against_a_recomputation(setup):
     res = EagleLocalizer(qm_cfg, backbone).localize(query)
     n = query.query_frame
     order = list(range(n))[::-1]  # the backward scan
-    raw = ClipFeatures(backbone, 8, 0).get(query.frames, order)
+    raw = ClipFeatures(backbone, 8, 0, qm_cfg.backbone.feature_dtype).get(query.frames, order)
     crop = QueryMatcher.from_query(backbone, query, qm_cfg.template)
     p0, b0 = crop.match(raw)
     picks = pick_confident_frames(p0, b0, 3, 2)

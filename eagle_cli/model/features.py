@@ -11,8 +11,9 @@ from memory is read from disk before it is computed, and a computed block is wri
 worker processes of one run share a clip's features and memory stays at `max_bytes` however long the clip.
 The in-memory blocks belong to one localizer (one backbone and config) and one frame source at a
 time: a new source (the next clip) empties it, so features never outlive the frames they came from.
-Memory per frame: channels x (S / stride)^2 x 4 bytes (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 4 = 2.8 MB);
-half that with `backbone.feature_dtype` float16, whose blocks are rounded once, when computed.
+Memory per frame: channels x (S / stride)^2 x 2 bytes with `backbone.feature_dtype` float16, the default,
+whose blocks are rounded once, when computed (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 2 = 1.4 MB); twice
+that in float32.
 """
 
 from __future__ import annotations
