@@ -262,6 +262,14 @@ def diagnostic_values(summary: dict) -> dict[str, tuple[float, str]]:
         values.update({f"{pre}.{k}": (f[k], "ratio") for k in AREA_QUARTILES})
     for cause, slug in CAUSE_SLUGS.items():
         values[f"cause.{slug}"] = (100 * summary["causes"][cause] / n, "%")
+    iv = summary.get("in_view")
+    if iv is not None:  # frame truth marks absent frames that show part of the target (ltmu_yamaha)
+        values["in_view.presence_auc"] = (iv["auc"], "AUC")
+        values["in_view.frames_left_out"] = (iv["frames_left_out"], "frames")
+        for k in ("window_other", "window_in_view", "window_absent"):
+            values[f"in_view.{k}"] = (100 * iv[k], "%")
+        for cause, slug in CAUSE_SLUGS.items():
+            values[f"in_view.cause.{slug}"] = (100 * iv["causes"][cause] / max(1, iv["queries"]), "%")
     return values
 
 

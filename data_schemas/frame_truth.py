@@ -7,7 +7,12 @@ frames after the query frame included), so that detections outside the response 
     {"version": 1,
      "queries": {"<clip_uid>/<annotation_index>_<qset_id>": {
          "present": [0 | 1, ...],                      # one per clip frame (5 fps), 0..num_frames-1
-         "boxes": [[x1, y1, x2, y2] | null, ...]}}}    # same length; a box exactly where present is 1
+         "boxes": [[x1, y1, x2, y2] | null, ...],      # same length; a box exactly where present is 1
+         "in_view": [0 | 1, ...]}}}                    # optional, same length; 1 only where present is 0
+
+`in_view` marks frames the source annotation calls absent although part of the target can be seen (a
+motorbike half out of the view): they stay absent for every official number, and the diagnostics can also
+leave them out (eval/diagnostics.py).
 
 Boxes are at original resolution in continuous pixel-corner coordinates, the convention of the
 annotations (x2 = x + width). The key is the one `eagle_cli.vq2d.queries.QuerySpec.key` builds.
@@ -48,9 +53,11 @@ def _entry_problems(src: str, path: str, entry: Any) -> list[Problem]:
         for k in ("present", "boxes")
         if not isinstance(entry.get(k), list)
     ]
-    extra = sorted(set(entry) - {"present", "boxes"})
+    extra = sorted(set(entry) - {"present", "boxes", "in_view"})
     if extra:
-        probs.append(Problem(src, path, "only the keys present, boxes", f"also {extra}"))
+        probs.append(Problem(src, path, "only the keys present, boxes, in_view", f"also {extra}"))
+    if "in_view" in entry and not isinstance(entry["in_view"], list):
+        probs.append(Problem(src, f"{path}.in_view", "a list", type(entry["in_view"]).__name__))
     if probs:
         return probs
     present, boxes = entry["present"], entry["boxes"]
@@ -71,6 +78,16 @@ def _entry_problems(src: str, path: str, entry: Any) -> list[Problem]:
             probs.append(Problem(src, f"{path}.boxes[{i}]", "4 finite numbers [x1, y1, x2, y2]", _short(b)))
         elif not (b[0] < b[2] and b[1] < b[3]):
             probs.append(Problem(src, f"{path}.boxes[{i}]", "x1 < x2 and y1 < y2", _short(b)))
+    in_view = entry.get("in_view")
+    if isinstance(in_view, list):
+        if len(in_view) != len(present):
+            want = f"{len(present)} entries (one per clip frame, as present)"
+            return [*probs, Problem(src, f"{path}.in_view", want, str(len(in_view)))]
+        for i, (p, v) in enumerate(zip(present, in_view, strict=True)):
+            if v not in (0, 1) or isinstance(v, bool):
+                probs.append(Problem(src, f"{path}.in_view[{i}]", "0 or 1", _short(v)))
+            elif v == 1 and p == 1:
+                probs.append(Problem(src, f"{path}.in_view[{i}]", "0 where present is 1", "1"))
     return probs
 
 

@@ -13,6 +13,10 @@ against frame truth"):
 - per GT frame (searched): the per-frame box's centre inside the GT box, IoU >= 0.5, the area ratio
   pred / GT; split by the GT box's share of the frame (SIZE_BINS).
 - a failure cause per query (CAUSES, `failure_cause`).
+- with `in_view` (frames the annotation calls absent while part of the target is in view, frame truth's
+  optional list): the presence AUC with those frames left out of the negatives, the window frames split
+  into GT track / another occurrence / in view / absent, and the causes with in-view frames counted as
+  showing the target. The plain numbers above never read `in_view`.
 
 Frames are clip frame numbers (5 fps); boxes are xyxy original pixels, NaN rows where there is none.
 """
@@ -92,12 +96,14 @@ def presence_auc(scores: Sequence[float], present: Sequence[bool]) -> float:
 
 
 def answer_vs_absent(
-    frames: Sequence[int], scores: Sequence[float], gt_frames: Sequence[int], present: Sequence[bool]
+    frames: Sequence[int], scores: Sequence[float], gt_frames: Sequence[int], present: Sequence[bool],
+    in_view: Sequence[bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The frames one query's presence AUC ranks: frames (n,) searched clip frames, scores (n,), gt_frames
     (g,) the GT response track, present (N,) per clip frame -> (scores (m,), is_answer (m,) bool) of the
     searched frames on the GT track (positives) and those where the target is absent (negatives); frames
-    where it is present off the GT track (another occurrence) are left out."""
+    where it is present off the GT track (another occurrence) are left out, and so are the frames `in_view`
+    (N,) marks (absent, but part of the target in view) when it is given."""
     f = _ints(frames)
     s = np.asarray(scores, dtype=np.float64).reshape(-1)
     if s.shape != f.shape:
@@ -107,7 +113,16 @@ def answer_vs_absent(
         raise ValueError(f"frame {int(f.max())} outside the {pres.size} frames of the presence array")
     on_gt = np.isin(f, _ints(gt_frames))
     keep = on_gt | ~pres[f]
+    if in_view is not None:
+        keep &= on_gt | ~_in_view_mask(in_view, pres.size)[f]
     return s[keep], on_gt[keep]
+
+
+def _in_view_mask(in_view: Sequence[bool], n: int) -> np.ndarray:
+    m = np.asarray(in_view).reshape(-1).astype(bool)
+    if m.size != n:
+        raise ValueError(f"in_view has {m.size} frames, the presence array {n}")
+    return m
 
 
 def window_precision_recall(window_frames: Sequence[int], gt_frames: Sequence[int]) -> tuple[float, float]:
@@ -201,7 +216,7 @@ def longest_run(mask: Sequence[bool]) -> int:
 
 
 def failure_cause(window_frames: Sequence[int], gt_frames: Sequence[int], present: Sequence[bool],
-                  window_iou: Sequence[float]) -> str:
+                  window_iou: Sequence[float], in_view: Sequence[bool] | None = None) -> str:
     """The cause of one query's outcome (a CAUSES name), the first rule that applies:
 
     1. missed: the window is empty;
@@ -215,7 +230,8 @@ def failure_cause(window_frames: Sequence[int], gt_frames: Sequence[int], presen
 
     window_frames (w,) ascending clip frames of the predicted track, gt_frames (g,) the GT track, present
     (N,) per clip frame (GT track frames count as present whatever it says: the annotation wins),
-    window_iou (w,) IoU of each window box with the GT box of its frame (read on GT frames only)."""
+    window_iou (w,) IoU of each window box with the GT box of its frame (read on GT frames only); `in_view`
+    (N,), when given: those frames count as showing the target (rules 2-4)."""
     w = _ints(window_frames)
     if w.size == 0:
         return MISSED
@@ -227,6 +243,8 @@ def failure_cause(window_frames: Sequence[int], gt_frames: Sequence[int], presen
         raise ValueError(f"window_iou {iou.shape} and window frames {w.shape} differ in length")
     on_gt = np.isin(w, _ints(gt_frames))
     shown = pres[w] | on_gt
+    if in_view is not None:
+        shown |= _in_view_mask(in_view, pres.size)[w]
     if not shown.any():
         return ONLY_ABSENT
     if not on_gt.any():
@@ -243,7 +261,10 @@ def failure_cause(window_frames: Sequence[int], gt_frames: Sequence[int], presen
 class QueryDiagnosis:
     """One query against frame truth. auc_scores / auc_labels (m,): the frames its presence AUC ranks
     (answer_vs_absent); window / gt / overlap: window frames, searched GT frames, window frames on the GT
-    track; per searched GT frame (k,): centre_in, iou, area_ratio (frame_box_stats), size_bin (size_bins)."""
+    track; per searched GT frame (k,): centre_in, iou, area_ratio (frame_box_stats), size_bin (size_bins).
+    With `in_view` (else NaN, zeros and the plain cause): presence_auc_in_view_out, the window frames
+    split into window_other (the target's other occurrences), window_in_view and window_absent (absent,
+    not in view), and cause_in_view_out."""
 
     auc_scores: np.ndarray
     auc_labels: np.ndarray
@@ -258,6 +279,26 @@ class QueryDiagnosis:
     area_ratio: np.ndarray
     size_bin: np.ndarray
     cause: str
+    presence_auc_in_view_out: float = float("nan")
+    window_other: int = 0
+    window_in_view: int = 0
+    window_absent: int = 0
+    cause_in_view_out: str = ""
+    auc_left_out: int = 0  # the in-view negatives presence_auc_in_view_out leaves out
+
+
+def window_composition(window_frames: Sequence[int], gt_frames: Sequence[int], present: Sequence[bool],
+                       in_view: Sequence[bool]) -> tuple[int, int, int, int]:
+    """Distinct window frames (w,), GT track (g,), present and in_view (N,) per clip frame -> the window's
+    frames (on the GT track, on another occurrence, absent but in view, absent): four counts summing to the
+    window's size."""
+    w = np.unique(_ints(window_frames))
+    pres = np.asarray(present).reshape(-1).astype(bool)
+    seen = _in_view_mask(in_view, pres.size)
+    on_gt = np.isin(w, _ints(gt_frames))
+    other = ~on_gt & pres[w]
+    view = ~on_gt & ~pres[w] & seen[w]
+    return int(on_gt.sum()), int(other.sum()), int(view.sum()), int((~on_gt & ~other & ~view).sum())
 
 
 def diagnose_query(
@@ -270,11 +311,13 @@ def diagnose_query(
     gt_boxes: np.ndarray,
     present: Sequence[bool],
     frame_area: Sequence[float] | float,
+    in_view: Sequence[bool] | None = None,
 ) -> QueryDiagnosis:
     """Every diagnostic of one query. frames (n,) searched clip frames ascending, scores (n,) the
     per-frame ranking score, boxes (n, 4) the per-frame boxes (NaN rows), window_frames (w,) and
     window_boxes (w, 4) the predicted response track, gt_frames (g,) and gt_boxes (g, 4) the GT response
-    track, present (N,) per clip frame, frame_area: the frame's pixels (scalar or (g,); NaN unknown)."""
+    track, present (N,) per clip frame, frame_area: the frame's pixels (scalar or (g,); NaN unknown), in_view
+    (N,) or None: the absent frames that show part of the target."""
     f = _ints(frames)
     b = _boxes(boxes, f.size, "boxes")
     wf = _ints(window_frames)
@@ -296,12 +339,19 @@ def diagnose_query(
     gt_by_frame = {int(v): gb[i] for i, v in enumerate(gf)}
     w_iou = np.array([box_iou_xyxy(wb[i], gt_by_frame[int(v)]) if int(v) in gt_by_frame else np.nan
                       for i, v in enumerate(wf)], dtype=np.float64)
+    extra: dict[str, Any] = {}
+    if in_view is not None:
+        s_v, y_v = answer_vs_absent(f, scores, gf, pres, in_view)
+        _, other, view, absent = window_composition(wf, gf, pres, in_view)
+        extra = dict(presence_auc_in_view_out=presence_auc(s_v, y_v), window_other=other, window_in_view=view,
+                     window_absent=absent, cause_in_view_out=failure_cause(wf, gf, pres, w_iou, in_view),
+                     auc_left_out=int(auc_y.size - y_v.size))
     return QueryDiagnosis(
         auc_scores=auc_s, auc_labels=auc_y, presence_auc=presence_auc(auc_s, auc_y),
         window=int(np.unique(wf).size), gt=int(np.unique(gt_s).size), overlap=overlap,
         precision=prec, recall=rec, centre_in=per_frame["centre_in"], iou=per_frame["iou"],
         area_ratio=per_frame["area_ratio"], size_bin=size_bins(gb[searched], area),
-        cause=failure_cause(wf, gf, pres, w_iou),
+        cause=failure_cause(wf, gf, pres, w_iou), **extra,
     )
 
 
@@ -309,7 +359,9 @@ def summarize_diagnoses(diags: Sequence[QueryDiagnosis]) -> dict[str, Any]:
     """A set of queries -> {"presence": {auc (mean over the queries with both classes: the primary
     number), auc_pooled (every query's ranked frames in one ROC), queries (with both classes)},
     "window": window_summary, "frames": {"all": box_summary, <SIZE_BINS name>: box_summary}, "causes":
-    {CAUSES name: queries}, "queries": n}."""
+    {CAUSES name: queries}, "queries": n}; when the queries were diagnosed with `in_view`, also "in_view":
+    {queries, auc (mean), frames_left_out (in-view negatives the AUC left out), window_other /
+    window_in_view / window_absent (pooled shares of the window frames), causes}."""
     aucs = np.array([d.presence_auc for d in diags], dtype=np.float64)
     ok = np.isfinite(aucs)
     scores = np.concatenate([d.auc_scores for d in diags]) if diags else np.zeros(0)
@@ -327,4 +379,22 @@ def summarize_diagnoses(diags: Sequence[QueryDiagnosis]) -> dict[str, Any]:
         "window": window_summary(*([getattr(d, k) for d in diags] for k in ("window", "gt", "overlap"))),
         "frames": frames,
         "causes": {c: sum(d.cause == c for d in diags) for c in CAUSES},
+        **({"in_view": in_view_summary(diags)} if any(d.cause_in_view_out for d in diags) else {}),
+    }
+
+
+def in_view_summary(diags: Sequence[QueryDiagnosis]) -> dict[str, Any]:
+    """The in-view figures of the queries diagnosed with `in_view` (see summarize_diagnoses)."""
+    ds = [d for d in diags if d.cause_in_view_out]
+    aucs = np.array([d.presence_auc_in_view_out for d in ds], dtype=np.float64)
+    ok = np.isfinite(aucs)
+    total = max(1, sum(d.window for d in ds))
+    return {
+        "queries": len(ds),
+        "auc": float(aucs[ok].mean()) if ok.any() else float("nan"),
+        "frames_left_out": sum(d.auc_left_out for d in ds),
+        "window_other": sum(d.window_other for d in ds) / total,
+        "window_in_view": sum(d.window_in_view for d in ds) / total,
+        "window_absent": sum(d.window_absent for d in ds) / total,
+        "causes": {c: sum(d.cause_in_view_out == c for d in ds) for c in CAUSES},
     }

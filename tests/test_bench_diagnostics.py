@@ -92,3 +92,24 @@ def test_frame_truth_rows_refuse_a_short_truth(tmp_path):
     with pytest.raises(InputError) as exc:
         frame_truth_rows(ann, out, _truth(tmp_path, n=4), "eagle", {})
     assert 'queries["c/0_1"].present' in exc.value.render() and "up to frame 4" in exc.value.render()
+
+
+def test_frame_truth_rows_with_in_view(tmp_path):
+    """Frame 1 (absent, in the window, scoring 0.1) marked in view: it leaves the AUC's negatives, so only
+    frame 0 (0.3) is left, which 0.9 and 0.8 beat and 0.2 does not: AUC 2 / 3; of the window's 3 frames 2
+    are on the GT track and 1 in view; the cause is good (no absent frame left, the window boxes are the
+    GT box)."""
+    ann, out = _write(tmp_path)
+    present = [0, 0, 1, 1, 1, 0, 1, 0]
+    path = tmp_path / "frame_truth.json"
+    write_frame_truth(path, {"c/0_1": {"present": present, "boxes": [GT if p else None for p in present],
+                                       "in_view": [0, 1, 0, 0, 0, 0, 0, 0]}})
+    got = {r["metric"]: r["value"] for r in frame_truth_rows(ann, out, path, "eagle", {})}
+    assert got["eagle.presence_auc"] == pytest.approx(5 / 6)  # the plain number does not change
+    assert got["eagle.in_view.presence_auc"] == pytest.approx(2 / 3)
+    assert got["eagle.in_view.frames_left_out"] == 1
+    assert got["eagle.in_view.window_in_view"] == pytest.approx(100 / 3)
+    assert got["eagle.in_view.window_other"] == 0.0 and got["eagle.in_view.window_absent"] == 0.0
+    assert got["eagle.cause.ran_into_absent"] == 100.0 and got["eagle.in_view.cause.good"] == 100.0
+    assert "eagle.in_view.presence_auc" not in {
+        r["metric"] for r in frame_truth_rows(ann, out, _truth(tmp_path), "eagle", {})}

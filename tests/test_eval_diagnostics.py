@@ -27,6 +27,7 @@ from eval.diagnostics import (
     presence_auc,
     size_bins,
     summarize_diagnoses,
+    window_composition,
     window_precision_recall,
     window_summary,
 )
@@ -271,3 +272,59 @@ def test_summarize_diagnoses_mean_and_pooled():
     assert s["frames"]["area_0.5to2pct"]["frames"] == 6 and s["frames"]["area_gt2pct"]["frames"] == 0
     assert s["frames"]["area_0.5to2pct"]["iou50"] == 5 / 6
     assert s["causes"] == {MISSED: 1, ONLY_ABSENT: 0, EARLIER: 0, RAN_INTO_ABSENT: 1, LOOSE_BOX: 0, GOOD: 0}
+
+
+def _in_view(*frames: int) -> np.ndarray:
+    m = np.zeros(30, bool)
+    m[list(frames)] = True
+    return m
+
+
+def test_answer_vs_absent_leaves_out_in_view_frames():
+    frames = list(range(0, 25, 2))
+    scores = [float(f) for f in frames]
+    # 22 and 24 (absent, but the target half in view) leave the negatives; GT frames stay whatever it says
+    s, y = answer_vs_absent(frames, scores, GT, PRESENT, _in_view(16, 22, 24))
+    assert s.tolist() == [0, 2, 8, 10, 12, 14, 16, 18, 20]
+    assert y.tolist() == [False] * 6 + [True] * 3
+    assert presence_auc(s, y) == 1.0  # the two negatives above the positives were the in-view ones
+    with pytest.raises(ValueError, match="in_view has 29 frames"):
+        answer_vs_absent(frames, scores, GT, PRESENT, np.zeros(29, bool))
+
+
+def test_window_composition_hand_worked():
+    # 2..22: on GT 15..20 (6), the earlier occurrence 3..6 (4), in view 7, 8, 21 (3), absent the rest (8)
+    assert window_composition(range(2, 23), GT, PRESENT, _in_view(7, 8, 21, 25)) == (6, 4, 3, 8)
+    assert window_composition([], GT, PRESENT, _in_view()) == (0, 0, 0, 0)
+
+
+def test_failure_cause_in_view_frames_show_the_target():
+    win = list(range(12, 21))  # 12, 13, 14 absent before the GT track: ran into absent frames
+    ious = _ious(win, good=GT)
+    assert failure_cause(win, GT, PRESENT, ious) == RAN_INTO_ABSENT
+    assert failure_cause(win, GT, PRESENT, ious, _in_view(12, 13, 14)) == GOOD
+    assert failure_cause(win, GT, PRESENT, ious, _in_view(13)) == GOOD  # runs of 1 and 1, 2 of 9 absent
+    assert failure_cause([9, 10], GT, PRESENT, _ious([9, 10]), _in_view(9)) == EARLIER  # shown, not on GT
+
+
+def test_diagnose_query_with_in_view():
+    d = _hand_query()
+    assert d.cause_in_view_out == "" and math.isnan(d.presence_auc_in_view_out)
+    frames, scores = list(range(25)), np.full(25, 0.1)
+    scores[15:21] = 0.8
+    scores[22] = 0.8  # ties the GT frames: in view, so it leaves the AUC's negatives
+    boxes = np.full((25, 4), np.nan)
+    boxes[15:21] = G
+    window = list(range(16, 23))
+    d = diagnose_query(frames, scores, boxes, window, np.array([G] * 7), GT, np.array([G] * 6), PRESENT,
+                       1200.0 / 0.01, _in_view(21, 22))
+    assert d.presence_auc == pytest.approx(87 / 90)  # the plain number does not read in_view
+    assert d.presence_auc_in_view_out == 1.0 and d.auc_left_out == 2  # 21 and 22 leave the 15 negatives
+    assert (d.window_other, d.window_in_view, d.window_absent) == (0, 2, 0)
+    assert d.cause == RAN_INTO_ABSENT and d.cause_in_view_out == GOOD
+    s = summarize_diagnoses([d])
+    iv = s["in_view"]
+    assert iv["queries"] == 1 and iv["auc"] == 1.0 and iv["frames_left_out"] == 2
+    assert (iv["window_other"], iv["window_in_view"], iv["window_absent"]) == (0.0, 2 / 7, 0.0)
+    assert iv["causes"][GOOD] == 1
+    assert "in_view" not in summarize_diagnoses([_hand_query()])

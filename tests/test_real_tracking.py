@@ -24,6 +24,7 @@ from eagle_cli.datasets.real_tracking import (
     LTMU,
     LTMU_DEV_WINDOWS,
     LTMU_HELDOUT_WINDOWS,
+    LTMU_IN_VIEW,
     STEPS,
     TrackingSources,
     TrackPlan,
@@ -221,10 +222,12 @@ def test_frame_truth_agrees_with_the_annotations(built: Path, real: Path) -> Non
             for b in [*qs["response_track"], qs["visual_crop"]]:
                 assert t["present"][b["frame_number"]] == 1
                 assert t["boxes"][b["frame_number"]] == pytest.approx(xyxy(b), abs=1e-9)
+            assert len(t["in_view"]) == n
             for f, (seq, p, is_target) in enumerate(src):
                 absent = not is_target or math.isnan(gt_lines(real, seq)[p][0])
                 assert t["present"][f] == (0 if absent else 1)
                 assert (t["boxes"][f] is None) == absent
+                assert t["in_view"][f] == int(is_target and seq == LTMU and p in LTMU_IN_VIEW)
             # earlier occurrences are in the truth, not in the response track
             assert sum(t["present"][: qs["response_track"][0]["frame_number"]]) > 0
     assert keys == set(truth["queries"])
@@ -286,6 +289,17 @@ def test_davis_build_writes_frame_truth(tmp_path: Path, real: Path) -> None:
     assert all(t["boxes"][f] is None for f in range(15, 35))
 
 
+def test_in_view_frames_are_absent_frames_the_clips_use(real: Path) -> None:
+    """Each hand-checked in-view position is a nan box of ltmu_yamaha at a position the dev or held-out
+    windows sample, and the built held-out set marks some of them."""
+    lines = gt_lines(real, LTMU)
+    used = {p for a, b in (*LTMU_DEV_WINDOWS, *LTMU_HELDOUT_WINDOWS) for p in range(a, b, STEPS[LTMU])}
+    assert LTMU_IN_VIEW.issubset(used)
+    assert all(math.isnan(lines[p][0]) for p in LTMU_IN_VIEW)
+    nan_used = sum(math.isnan(lines[p][0]) for p in used)
+    assert 0 < len(LTMU_IN_VIEW) < nan_used  # 60 of the 149 sampled absent frames
+
+
 def test_bad_frame_truth_is_a_clear_error(tmp_path: Path) -> None:
     p = tmp_path / "ft.json"
     def one(present: list, boxes: list, key: str = "c/0_1") -> dict:
@@ -301,6 +315,16 @@ def test_bad_frame_truth_is_a_clear_error(tmp_path: Path) -> None:
         (one([1], [[3, 0, 1, 1]]), "x1 < x2"),
         (one([1], [[0, 0, 1]]), "4 finite numbers"),
         (one([], [], key="c-0-1"), "a key <clip_uid>"),
+        ({"version": 1, "queries": {"c/0_1": {"present": [0], "boxes": [None], "in_view": 1}}},
+         r"in_view: expected a list"),
+        ({"version": 1, "queries": {"c/0_1": {"present": [0], "boxes": [None], "in_view": [0, 1]}}},
+         r"in_view: expected 1 entries"),
+        ({"version": 1, "queries": {"c/0_1": {"present": [0], "boxes": [None], "in_view": [2]}}},
+         r"in_view\[0\]: expected 0 or 1"),
+        ({"version": 1, "queries": {"c/0_1": {"present": [1], "boxes": [[0, 0, 1, 1]], "in_view": [1]}}},
+         r"in_view\[0\]: expected 0 where present is 1"),
+        ({"version": 1, "queries": {"c/0_1": {"present": [0], "boxes": [None], "seen": [0]}}},
+         r"only the keys present, boxes, in_view"),
     ]
     for obj, match in cases:
         p.write_text(json.dumps(obj))

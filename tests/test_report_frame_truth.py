@@ -245,3 +245,30 @@ def test_present_runs_hand_worked():
     assert present_runs(p, 7) == [(1, 2), (4, 4), (6, 7)]
     assert present_runs(p, 6) == [(1, 2), (4, 4), (6, 6)]  # cut at the query frame
     assert present_runs([0, 0], 1) == [] and present_runs([1, 1], 5) == [(0, 1)]
+
+
+def test_in_view_frames_get_their_own_table(run, tmp_path):
+    """q2's window 20..22 lies on absent frames marked in view: the plain tables stay as they are, the
+    in-view table counts those frames apart and calls q2 an earlier occurrence (shown, not on the GT)."""
+    entries = {k: {**e, "in_view": [0] * N} for k, e in run["truth"].items()}
+    entries["c1/0_2"]["in_view"][20:23] = [1, 1, 1]
+    truth = tmp_path / "truth.json"
+    write_frame_truth(truth, entries)
+    out = tmp_path / "rep"
+    assert _report(run, out, "--frame-truth", str(truth)) == 0
+    t = _parse(out)
+    summary = {r[0]: r[1:] for r in t.tables["diag-summary"][1:]}
+    assert summary["presence AUC"] == ["0.500", f"{267 / 333:.3f}"]  # as without in_view
+    iv = {r[0]: r[1] for r in t.tables["diag-in-view"]}
+    assert iv["presence AUC, in-view frames left out"] == "0.500"  # q2's GT frames still score lowest
+    assert iv["in-view frames left out of the AUC"] == "3"
+    assert iv["window frames absent but in view %"] == f"{100 * 3 / 9:.1f}"
+    assert iv["window frames on another occurrence %"] == "0.0" and iv["window frames absent %"] == "0.0"
+    causes = {r[0]: r[1] for r in t.tables["diag-in-view-causes"][1:]}
+    assert causes["earlier occurrence"] == "1" and causes["good"] == "1"
+    assert causes["fired only where absent"] == "0"
+    # every in_view 0: the section is left out
+    zeros = {k: {**e, "in_view": [0] * N} for k, e in run["truth"].items()}
+    write_frame_truth(truth, zeros)
+    assert _report(run, tmp_path / "zeros", "--frame-truth", str(truth)) == 0
+    assert "diag-in-view" not in _parse(tmp_path / "zeros").tables

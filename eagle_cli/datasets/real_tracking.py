@@ -28,8 +28,9 @@ Written layout (as real_splice.py):
 
     OUT/clips/<clip_uid>.mp4     H.264 yuv420p, `fps` frames/s (each 5 fps clip frame written fps/5 times)
     OUT/vq_val.json              Ego4D VQ2D annotations (version "1.0.5"), validated before writing
-    OUT/frame_truth.json         per query set, presence and box in every clip frame
-                                 (data_schemas/frame_truth.py)
+    OUT/frame_truth.json         per query set, presence and box in every clip frame, and the absent
+                                 frames with the target partly in view (`LTMU_IN_VIEW`;
+                                 data_schemas/frame_truth.py)
     OUT/dataset.json             provenance: per clip, the source image of every clip frame, the segments and
                                  per query set the response-track interval, query frame and crop frame
 """
@@ -116,6 +117,18 @@ CROP_MARGIN = 0.02
 LTMU_SPLIT = 522
 LTMU_DEV_WINDOWS: tuple[tuple[int, int], ...] = ((0, 272), (272, LTMU_SPLIT))
 LTMU_HELDOUT_WINDOWS: tuple[tuple[int, int], ...] = ((LTMU_SPLIT, 798), (798, 1048))
+# ltmu_yamaha positions whose box is nan (absent) although part of the motorbike or its rider is in view:
+# it leaves and re-enters across the frame border, and the annotation calls it absent while half of it (at
+# times nearly all of it) is still visible. Checked by eye on every nan frame of the dev and held-out
+# windows (the even positions the clips use), at 240 x 180 or larger; a sliver too small to recognise stays
+# absent. They stay absent for every official number; frame truth marks them `in_view`, and the diagnostics
+# report what changes when they are left out (docs/real-data.md).
+LTMU_IN_VIEW: frozenset[int] = frozenset({
+    214, 216, 218, 220, 314, 342, 344, 364, 390, 414, 416, 418, 420, 470, 490, 492, 494, 496, 520,  # dev
+    564, 590, 592, 594, 596, 616, 618, 620, 640, 642, 644, 646, 714, 720, 740, 742, 744, 746,  # held-out
+    846, 870, 880, 882, 890, 892, 894, 896, 914, 916, 918, 920, 946, 994, 996, 1014, 1016, 1018, 1020,
+    1040, 1042, 1044, 1046,
+})
 DEV_SEQUENCES: tuple[str, ...] = ("otb_lemming", "otb_coke", "otb_mountainbike")
 HELDOUT_SEQUENCES: tuple[str, ...] = ("otb_human3", "otb_crossing", "otb_deer")
 
@@ -412,6 +425,8 @@ def build_tracking_dataset(
             boxes.append(box)
             crop_ok.append(inside)
         visible = [b is not None for b in boxes]
+        in_view = [int(t and seq == LTMU and p in LTMU_IN_VIEW and not v)
+                   for (seq, p, t), v in zip(frames_src, visible, strict=True)]
         slots = query_slots(visible, crop_ok)
         if not slots:
             raise InputError(f"tracking plan {plan.name!r}: no query fits its frames (module docstring rule)")
@@ -438,6 +453,7 @@ def build_tracking_dataset(
             truth[frame_truth_key(clip_uid, 0, qid)] = {
                 "present": [int(v) for v in visible],
                 "boxes": [None if b is None else [float(v) for v in b] for b in boxes],
+                "in_view": in_view,
             }
             qprov.append(
                 {"qset_id": qid, "response_track": [s, e], "query_frame": query_frame,

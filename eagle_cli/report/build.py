@@ -131,7 +131,7 @@ def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None],
         bad = truth_problems(query_key(q), entry, record, q.gt, str(path))
         problems += bad
         if not bad:
-            diags[i] = diagnose_record(record, q.gt, entry["present"])
+            diags[i] = diagnose_record(record, q.gt, entry["present"], entry.get("in_view"))
             present[i] = entry["present"]
     if problems:
         raise InputError(f"{path}: frame truth does not cover the queries of the run", problems)

@@ -202,7 +202,30 @@ def diagnostics_section(summary: dict[str, Any], source: str, n_queries: int) ->
               "box (fewer than half of the overlap frames with IoU &ge; 0.5); good.</p>"
               + category_table({c: summary["causes"][c] for c in CAUSES}, max(1, n), "cause")
               .replace("<table>", '<table id="diag-causes">', 1))
-    return intro + table + boxes + causes
+    return intro + table + boxes + causes + in_view_section(summary)
+
+
+def in_view_section(summary: dict[str, Any]) -> str:
+    """The figures with the frame truth's in-view frames (absent, but part of the target in view) set
+    aside, when it marks any; else nothing."""
+    from eval.diagnostics import CAUSES
+
+    iv = summary.get("in_view")
+    if iv is None or not iv["frames_left_out"] and not iv["window_in_view"]:
+        return ""
+    cells = (("presence AUC, in-view frames left out", _num(iv["auc"])),
+             ("in-view frames left out of the AUC", str(iv["frames_left_out"])),
+             ("window frames on another occurrence %", _pct(iv["window_other"])),
+             ("window frames absent but in view %", _pct(iv["window_in_view"])),
+             ("window frames absent %", _pct(iv["window_absent"])))
+    rows = "".join(f"<tr><td class=l>{k}</td><td>{v}</td></tr>" for k, v in cells)
+    return ("<h3>Absent frames with the target in view</h3><p>The frame truth marks frames its source calls "
+            "absent although part of the target is in view (a motorbike half out of the picture). Above they "
+            "count as absent; here they are set aside: left out of the presence AUC's negatives, counted "
+            "apart in the window, and as showing the target in the causes.</p>"
+            f'<table id="diag-in-view"><tbody>{rows}</tbody></table>'
+            + category_table({c: iv["causes"][c] for c in CAUSES}, max(1, iv["queries"]), "cause")
+            .replace("<table>", '<table id="diag-in-view-causes">', 1))
 
 
 def panel(r: dict[str, Any], images: dict[str, str], note: str) -> str:

@@ -51,9 +51,11 @@ def truth_problems(key: str, entry: Mapping[str, Any] | None, record: Mapping[st
     return []
 
 
-def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: Any) -> QueryDiagnosis:
-    """One query: its record (frames, scores or presence, boxes, response_track), its GT query set and its
-    presence list (one 0/1 per clip frame, long enough: truth_problems)."""
+def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: Any, in_view: Any = None
+                    ) -> QueryDiagnosis:
+    """One query: its record (frames, scores or presence, boxes, response_track), its GT query set, its
+    presence list (one 0/1 per clip frame, long enough: truth_problems) and, when the frame truth has one,
+    its in_view list (absent frames that show part of the target)."""
     boxes = np.asarray([[np.nan] * 4 if b is None else b for b in record["boxes"]], dtype=np.float64)
     bb = record["response_track"]["bboxes"]
     window = [int(b["fno"]) for b in bb]
@@ -66,7 +68,8 @@ def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: A
     curve = record["presence"] if record.get("presence") is not None else record["scores"]
     scores = [np.nan if v is None else float(v) for v in curve]
     return diagnose_query(record["frames"], np.nan_to_num(scores, nan=0.0), boxes, window, wboxes,
-                          gt_frames, gt_boxes, np.asarray(present, dtype=bool), frame_area(qs))
+                          gt_frames, gt_boxes, np.asarray(present, dtype=bool), frame_area(qs),
+                          None if in_view is None else np.asarray(in_view, dtype=bool))
 
 
 def diagnose_run(annotations: Mapping[str, Any], out: str | Path, truth: Mapping[str, Mapping[str, Any]],
@@ -90,7 +93,7 @@ def diagnose_run(annotations: Mapping[str, Any], out: str | Path, truth: Mapping
         bad = truth_problems(spec.key, entry, record, qs, source)
         problems += bad
         if not bad:
-            found[spec.key] = diagnose_record(record, qs, entry["present"])
+            found[spec.key] = diagnose_record(record, qs, entry["present"], entry.get("in_view"))
     if problems:
         raise InputError(f"{source}: frame truth does not cover the queries", problems)
     return found
