@@ -83,7 +83,14 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "score_verify": ("eagle", "verify", []),
     "no_crop_exclusion": ("eagle", "scores", ["postprocess.crop_exclusion=-1"]),
     "template_no_crop_exclusion": ("template", "scores", ["postprocess.crop_exclusion=-1"]),
+    # the presence rule with the P(present) calibration fitted without the frames the frame truth marks
+    # in_view (`scripts/fit_presence.py --leave-out-in-view` on the dev sets): measured, not shipped
+    "presence_in_view_calibration": ("eagle_presence", "presence", [
+        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=8.1323",
+        "postprocess.presence_offset=1.3538"]),
 }
+# post-processing variants paired against the run whose records they rescore
+POST_PAIRED = ("presence_in_view_calibration",)
 # variants paired against another than EAGLE's default (what the one switch changes)
 PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence",
                "eagle_presence_float32": "eagle_presence"}
@@ -329,6 +336,31 @@ def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = 
     ]
 
 
+def rescored_paired_rows(gt: dict, base: Path, other: Path, name: str, base_name: str) -> list[dict]:
+    """A post-processing variant (`other`, challenge predictions rescored from the records of `base`)
+    against `base`, per query: the sign test on success, the stAP25 / tAP25 differences with their paired
+    bootstrap 95 % intervals (1000 resamples) and the queries whose window the variant left as it was."""
+    from bench_float16 import compare_predictions
+
+    from eval.stats import compare_vq2d
+    from eval.vq2d import evaluate_vq2d
+
+    ra, rb = evaluate_vq2d(gt, json.loads(base.read_text())), evaluate_vq2d(gt, json.loads(other.read_text()))
+    cmp = compare_vq2d(ra, rb, n_boot=1000, seed=0, a_name=base_name, b_name=name)
+    succ = cmp["metrics"]["success"]["sign_test"]
+    values = {"success_better": (succ["better"], "queries"), "success_worse": (succ["worse"], "queries"),
+              "success_sign_p": (succ["p"], "p"),
+              "same_window": (compare_predictions(base, other)["same_window"], "queries")}
+    for key, label in (("stAP_25", "stap25"), ("tAP_25", "tap25")):
+        mt = cmp["metrics"][key]
+        values[f"{label}_diff"] = (mt["diff"], "")
+        if mt["ci95"] is not None:
+            values[f"{label}_ci_lo"], values[f"{label}_ci_hi"] = (mt["ci95"][0], ""), (mt["ci95"][1], "")
+    row = {"bench": BENCH, "variant": name, "versus": base_name, "queries": cmp["num_queries"]}
+    return [{**row, "metric": f"{name}.vs_{base_name}.{k}", "value": float(v), "unit": u}
+            for k, (v, u) in values.items()]
+
+
 # the EAGLE variants paired against the template on the same features (what EAGLE adds to it)
 VERSUS_TEMPLATE = ("eagle", "eagle_presence", "eagle_trained")
 
@@ -487,6 +519,10 @@ def run(
                     "from_records_of": base_name}
             for k, unit in METRICS.items():
                 rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
+            if name in POST_PAIRED:
+                rescored = tmp / "pred" / f"{name}.rescored.json"
+                rescored.write_text(json.dumps(pred))
+                rows += rescored_paired_rows(gt, out, rescored, name, base_name)
     finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -113,3 +113,28 @@ def test_frame_truth_rows_with_in_view(tmp_path):
     assert got["eagle.cause.ran_into_absent"] == 100.0 and got["eagle.in_view.cause.good"] == 100.0
     assert "eagle.in_view.presence_auc" not in {
         r["metric"] for r in frame_truth_rows(ann, out, _truth(tmp_path), "eagle", {})}
+
+
+def test_rescored_paired_rows_against_itself_and_a_shifted_window(tmp_path):
+    """A rescored variant paired against its base: identical predictions differ by nothing; a window
+    moved off the GT track loses the query (success 1 worse, stAP25 and tAP25 differences of -1)."""
+    from bench_predict import rescored_paired_rows
+
+    from eagle_cli.vq2d.challenge import build_predictions
+
+    ann, _ = _write(tmp_path)
+    gt = {"version": "1.0.5", **json.loads(ann.read_text())}
+    key = next(iter_query_specs(gt)).key
+    on = {"bboxes": [{"fno": f, "x1": 10, "y1": 20, "x2": 50, "y2": 50} for f in (2, 3, 4)], "score": 0.9}
+    off = {"bboxes": [{"fno": 0, "x1": 10, "y1": 20, "x2": 50, "y2": 50}], "score": 0.9}
+    base, same, moved = tmp_path / "base.json", tmp_path / "same.json", tmp_path / "moved.json"
+    base.write_text(json.dumps(build_predictions(gt, {key: on})))
+    same.write_text(json.dumps(build_predictions(gt, {key: on})))
+    moved.write_text(json.dumps(build_predictions(gt, {key: off})))
+    got = {r["metric"]: r["value"] for r in rescored_paired_rows(gt, base, same, "v", "b")}
+    assert got["v.vs_b.same_window"] == 1 and got["v.vs_b.stap25_diff"] == 0.0
+    assert got["v.vs_b.success_better"] == got["v.vs_b.success_worse"] == 0
+    got = {r["metric"]: r["value"] for r in rescored_paired_rows(gt, base, moved, "v", "b")}
+    assert got["v.vs_b.same_window"] == 0 and got["v.vs_b.success_worse"] == 1
+    assert got["v.vs_b.tap25_diff"] == pytest.approx(-1.0)
+    assert got["v.vs_b.stap25_diff"] == pytest.approx(-1.0)

@@ -26,9 +26,12 @@ def _curve(window: tuple[int, int], qf: int = 200) -> np.ndarray:
 
 
 def test_stop_once_enough_absence_lies_before_a_confident_window():
-    # a two-level curve: the split puts the levels at u = -1/2 and +1/2, so the window's
-    # P = sigmoid(6.3945 / 2 + 0.6232) = 0.979 >= 0.9 and the rest's P = 0.071 < presence_extend (0.3)
+    # a two-level curve: the split puts the levels at u = -1/2 and +1/2, so with the shipped calibration
+    # the window's P = sigmoid(slope / 2 + offset) >= 0.9 and the rest's P < presence_extend (0.3)
     assert (SCH.early_stop_presence, SCH.early_stop_absent, SCH.early_stop_min_frames) == (0.9, 50, 150)
+    p_hi = 1 / (1 + np.exp(-(POST.presence_slope / 2 + POST.presence_offset)))
+    p_lo = 1 / (1 + np.exp(-(-POST.presence_slope / 2 + POST.presence_offset)))
+    assert p_hi >= SCH.early_stop_presence and p_lo < POST.presence_extend
     s = _curve((180, 189))
     for f0, expect in ((50, True), (51, False)):  # 150 frames scanned, then 149 (< early_stop_min_frames)
         fr = np.arange(f0, 200)
