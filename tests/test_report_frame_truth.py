@@ -149,6 +149,12 @@ def _gold_pixels(png: Path) -> int:
     return int((np.abs(bgr - [179, 242, 255]).max(axis=2) <= 6).sum())
 
 
+def _violet_pixels(png: Path) -> int:
+    """Pixels of the in-view shading alone (plum at alpha 0.4 over white: RGB about 241, 217, 241)."""
+    bgr = cv2.imread(str(png)).astype(int)
+    return int((np.abs(bgr - [241, 217, 241]).max(axis=2) <= 6).sum())
+
+
 def test_report_with_frame_truth_hand_worked(run, tmp_path):
     truth = tmp_path / "truth.json"
     write_frame_truth(truth, run["truth"])
@@ -267,8 +273,16 @@ def test_in_view_frames_get_their_own_table(run, tmp_path):
     causes = {r[0]: r[1] for r in t.tables["diag-in-view-causes"][1:]}
     assert causes["earlier occurrence"] == "1" and causes["good"] == "1"
     assert causes["fired only where absent"] == "0"
+    assert _violet_pixels(out / "img" / "q00000_curve.png") == 0  # q1 has no in-view frame
+    assert "violet: annotated absent" in (out / "index.html").read_text(encoding="utf-8")
     # every in_view 0: the section is left out
     zeros = {k: {**e, "in_view": [0] * N} for k, e in run["truth"].items()}
     write_frame_truth(truth, zeros)
     assert _report(run, tmp_path / "zeros", "--frame-truth", str(truth)) == 0
     assert "diag-in-view" not in _parse(tmp_path / "zeros").tables
+    assert _violet_pixels(tmp_path / "zeros" / "img" / "q00001_curve.png") == 0
+    # in-view frames 14..17 of q2, clear of its GT track and window: shaded across their 4 frames
+    entries["c1/0_2"]["in_view"] = [1 if 14 <= f <= 17 else 0 for f in range(N)]
+    write_frame_truth(truth, entries)
+    assert _report(run, tmp_path / "apart", "--frame-truth", str(truth)) == 0
+    assert _violet_pixels(tmp_path / "apart" / "img" / "q00001_curve.png") > 2000

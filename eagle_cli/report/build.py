@@ -115,9 +115,9 @@ def read_records(pred: Path, gt: PathLike, queries: list[Any], which: list[int]
 def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None], queries: list[Any]
                           ) -> tuple[dict[int, Any], dict[int, Any]]:
     """Read and check the frame truth against every scored query with a per-query record (`records`,
-    from read_records) -> (query index -> eval.diagnostics.QueryDiagnosis, query index -> its presence
-    list). A bad file, a missing entry or an entry shorter than the frames a record or GT track names
-    raises one InputError listing them all."""
+    from read_records) -> (query index -> eval.diagnostics.QueryDiagnosis, query index -> its frame-truth
+    entry: "present" and, where the file has it, "in_view"). A bad file, a missing entry or an entry
+    shorter than the frames a record or GT track names raises one InputError listing them all."""
     from data_schemas.frame_truth import read_frame_truth
     from eagle_cli.vq2d.diagnose import diagnose_record, truth_problems
 
@@ -132,14 +132,14 @@ def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None],
         problems += bad
         if not bad:
             diags[i] = diagnose_record(record, q.gt, entry["present"], entry.get("in_view"))
-            present[i] = entry["present"]
+            present[i] = entry
     if problems:
         raise InputError(f"{path}: frame truth does not cover the queries of the run", problems)
     return diags, present
 
 
 def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
-                  caches: dict[str, Any], record: dict[str, Any] | None, present: Any = None
+                  caches: dict[str, Any], record: dict[str, Any] | None, truth: Any = None
                   ) -> tuple[dict[str, str], list[str]]:
     from eagle_cli.report import figures
     from eagle_cli.vq2d.records import query_record_path
@@ -168,7 +168,8 @@ def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, c
     saved = run_config(pred)
     label = score_label(saved if isinstance(saved, dict) else None, record.get("method", "eagle"))
     figures.score_curve_png(record, q.gt, post, crop_frame, img / f"{stem}_curve.png", label=label,
-                            present=present)
+                            present=None if truth is None else truth["present"],
+                            in_view=None if truth is None else truth.get("in_view"))
     images["curve"] = f"img/{stem}_curve.png"
     if cache is not None and figures.frame_strip_png(record, q.gt, cache, img / f"{stem}_strip.png"):
         images["strip"] = f"img/{stem}_strip.png"
@@ -302,7 +303,10 @@ def build_report(
                  "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
                  "interval (green) and the predicted track (red)"
                  + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
-                    if truth_path else "") + ". Frames: GT box green, prediction red.</p>")
+                    if truth_path else "")
+                 + ("; violet: annotated absent, but part of the target in view"
+                    if any((t or {}).get("in_view") and any(t["in_view"]) for t in present.values()) else "")
+                 + ". Frames: GT box green, prediction red.</p>")
         if post_note:
             intro += f'<p class="muted">{html.escape(post_note)}</p>'
         sections.append(("Query panels", intro + "".join(panels)))

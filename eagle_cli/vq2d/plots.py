@@ -67,14 +67,15 @@ def present_runs(present: Any, last: int) -> list[tuple[int, int]]:
 
 def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ratio: float,
                      window_ratio: float, out: Path, peaks: dict[str, Any] | None = None,
-                     label: str = "score", present: Any = None) -> None:
+                     label: str = "score", present: Any = None, in_view: Any = None) -> None:
     """Raw and smoothed per-frame scores, the post-processing thresholds, predicted and GT intervals;
     `label` names the scores (SCORE_LABELS); a query without a detection says why on the plot.
 
     peaks: the post-processing info of `select_response_window` (peaks, surviving_peaks, peak_idx,
     peak_reference; indexes into record["frames"]) to mark the local maxima and the chosen peak.
     present: frame truth, one 0/1 per clip frame; its present frames up to the query frame (every
-    occurrence of the target) are shaded."""
+    occurrence of the target) are shaded; in_view (same form): the frames annotated absent that show part
+    of the target, shaded apart."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,6 +87,10 @@ def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ra
         for k, (a, b) in enumerate(present_runs(present, int(record["query_frame"]))):
             ax.axvspan(a - 0.5, b + 0.5, color="gold", alpha=0.3, lw=0,
                        label="target present (frame truth)" if k == 0 else None)
+    if in_view is not None:
+        for k, (a, b) in enumerate(present_runs(in_view, int(record["query_frame"]))):
+            ax.axvspan(a - 0.5, b + 0.5, color="plum", alpha=0.4, lw=0,
+                       label="annotated absent, partly in view" if k == 0 else None)
     if gt is not None:
         ax.axvspan(gt[0] - 0.5, gt[1] + 0.5, color="tab:green", alpha=0.25, label="GT response track")
     track = record["response_track"]["bboxes"]
