@@ -8,9 +8,17 @@ import os
 import cv2
 import numpy as np
 
+from eagle_cli.config import PostprocessConfig
 from eagle_cli.geometry.letterbox import make_letterbox
 from eagle_cli.utils import quiet
-from eagle_cli.vq2d.plots import TILE, no_detection_reason, plot_score_curve, score_label, track_overlay
+from eagle_cli.vq2d.plots import (
+    TILE,
+    no_detection_reason,
+    plot_score_curve,
+    presence_series,
+    score_label,
+    track_overlay,
+)
 from eagle_cli.vq3d.visualize import query_name
 
 
@@ -102,3 +110,22 @@ def test_verbose_anywhere_on_the_line(capsys, monkeypatch):
     assert run_cli(["config", "show", "--verbose"]) == 0 and quiet.is_verbose()
     assert "method: eagle" in capsys.readouterr().out
     assert run_cli(["config", "show"]) == 0 and not quiet.is_verbose()
+
+
+def test_presence_series_is_what_the_presence_rule_reads(tmp_path):
+    """A two-level presence curve, median window 1: the split puts the levels at u = -1/2 and +1/2, so
+    P = sigmoid(-/+ slope / 2 + offset); frames from the query frame on have no P."""
+    post = PostprocessConfig(rule="presence", median_window=1)
+    curve = [0.2, 0.2, 0.8, 0.8, 0.2, 0.9]
+    rec = {**record([], frames=range(6), scores=[0.5] * 6), "presence": curve, "query_frame": 5}
+    got = presence_series(rec, post, None)
+    lo = 1 / (1 + np.exp(post.presence_slope / 2 - post.presence_offset))
+    hi = 1 / (1 + np.exp(-post.presence_slope / 2 - post.presence_offset))
+    assert np.allclose(got["p"][:5], [lo, lo, hi, hi, lo]) and np.isnan(got["p"][5])
+    assert got["curve"].tolist() == curve and got["smoothed"][:5].tolist() == curve[:5]
+    assert (got["threshold"], got["extend"]) == (post.presence_threshold, post.presence_extend)
+    assert presence_series(rec, PostprocessConfig(), None) is None  # the relative rule: the score curve
+    assert presence_series(record([]), post, None) is None  # no presence curve in the record
+    out = tmp_path / "presence.png"
+    plot_score_curve(rec, (2, 3), 0.8, 0.7, out, presence=got)
+    assert cv2.imread(str(out)) is not None

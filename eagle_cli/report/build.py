@@ -299,9 +299,14 @@ def build_report(
                 if hasattr(c, "close"):
                     c.close()
         what = "every query" if len(shown) == len(rows) else f"the {opt.panels} worst and {opt.panels} best"
-        intro = (f"<p>{what} by stIoU. Score curve: raw score (grey), median filtered (blue), local maxima, "
-                 "surviving peaks and the chosen peak, the peak-ratio and window-ratio thresholds, the GT "
-                 "interval (green) and the predicted track (red)"
+        if post is not None and post.rule == "presence":
+            curve = ("presence curve (grey), median filtered (blue), its calibrated P(present) (green, "
+                     "dashed) and the two P levels of the presence rule")
+        else:
+            curve = ("raw score (grey), median filtered (blue), local maxima, surviving peaks and the chosen "
+                     "peak, the peak-ratio and window-ratio thresholds")
+        intro = (f"<p>{what} by stIoU. Score curve: {curve}, the GT interval (green) and the predicted track "
+                 "(red)"
                  + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
                     if truth_path else "")
                  + ("; violet: annotated absent, but part of the target in view"

@@ -58,13 +58,14 @@ def score_curve_png(
 ) -> None:
     """The record's score curve; `present` (frame truth, 0/1 per clip frame) shades the frames where the
     target is present, `in_view` (same) those annotated absent with the target partly in view."""
-    from eagle_cli.vq2d.plots import gt_interval, plot_score_curve
+    from eagle_cli.vq2d.plots import gt_interval, plot_score_curve, presence_series
 
     peak_ratio = postprocess.peak_ratio if postprocess is not None else 0.8
     window_ratio = postprocess.window_ratio if postprocess is not None else 0.7
-    peaks = recomputed_peaks(record, postprocess, crop_frame)
+    presence = presence_series(record, postprocess, crop_frame)
+    peaks = None if presence is not None else recomputed_peaks(record, postprocess, crop_frame)
     plot_score_curve(record, gt_interval(gt_qs), peak_ratio, window_ratio, out, peaks=peaks, label=label,
-                     present=present, in_view=in_view)
+                     present=present, in_view=in_view, presence=presence)
 
 
 def frame_strip_png(record: dict[str, Any], gt_qs: dict[str, Any], cache: Any, out: Path) -> bool:

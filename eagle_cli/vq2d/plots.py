@@ -17,7 +17,7 @@ import numpy as np
 from eagle_cli.geometry.letterbox import boxes_original_to_letterbox, boxes_xywh_to_xyxy
 from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.utils.io import atomic_path, read_json
-from eagle_cli.vq2d.queries import iter_query_specs
+from eagle_cli.vq2d.queries import crop_frame_of, iter_query_specs
 from eagle_cli.vq2d.records import queries_dir
 from eval.iou import box_iou_xyxy
 
@@ -57,6 +57,26 @@ def no_detection_reason(record: dict[str, Any]) -> str | None:
     return "no detection: the frames around the chosen peak have no box"
 
 
+def presence_series(record: dict[str, Any], postprocess: Any, crop_frame: int | None
+                    ) -> dict[str, Any] | None:
+    """What the presence window rule read, for a record of a `postprocess.rule = presence` run (else None):
+    "curve" (n,) the record's presence curve, "smoothed" (n,) its median filter and "p" (n,) the calibrated
+    P(present) (vq2d/postprocess.py; NaN from the query frame on), "threshold" and "extend" the levels of
+    P that start and extend an occurrence."""
+    from eagle_cli.vq2d.postprocess import presence_probability, smooth_before_query
+
+    if postprocess is None or postprocess.rule != "presence" or record.get("presence") is None:
+        return None
+    curve = np.asarray([np.nan if v is None else v for v in record["presence"]], dtype=np.float64)
+    frames, n, s, smoothed, _ = smooth_before_query(np.asarray(record["frames"]), np.nan_to_num(curve),
+                                                    postprocess, int(record["query_frame"]))
+    p = np.full(frames.shape, np.nan)
+    if n:
+        p[:n] = presence_probability(s, frames[:n], postprocess, crop_frame)[0]
+    return {"curve": curve, "smoothed": smoothed, "p": p, "threshold": float(postprocess.presence_threshold),
+            "extend": float(min(postprocess.presence_extend, postprocess.presence_threshold))}
+
+
 def present_runs(present: Any, last: int) -> list[tuple[int, int]]:
     """Inclusive (start, end) runs of frames 0..last where `present` (one 0/1 per clip frame) is set."""
     m = np.asarray(present, dtype=bool)[: max(0, last + 1)]
@@ -67,7 +87,8 @@ def present_runs(present: Any, last: int) -> list[tuple[int, int]]:
 
 def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ratio: float,
                      window_ratio: float, out: Path, peaks: dict[str, Any] | None = None,
-                     label: str = "score", present: Any = None, in_view: Any = None) -> None:
+                     label: str = "score", present: Any = None, in_view: Any = None,
+                     presence: dict[str, Any] | None = None) -> None:
     """Raw and smoothed per-frame scores, the post-processing thresholds, predicted and GT intervals;
     `label` names the scores (SCORE_LABELS); a query without a detection says why on the plot.
 
@@ -75,7 +96,9 @@ def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ra
     peak_reference; indexes into record["frames"]) to mark the local maxima and the chosen peak.
     present: frame truth, one 0/1 per clip frame; its present frames up to the query frame (every
     occurrence of the target) are shaded; in_view (same form): the frames annotated absent that show part
-    of the target, shaded apart."""
+    of the target, shaded apart. presence (`presence_series`, a presence-rule run): the presence curve, its
+    median filter and P(present) with the rule's two levels take the place of the score, the peaks and the
+    ratio thresholds."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,7 +120,15 @@ def plot_score_curve(record: dict[str, Any], gt: tuple[int, int] | None, peak_ra
     if track:
         ax.axvspan(track[0]["fno"] - 0.5, track[-1]["fno"] + 0.5, color="tab:red", alpha=0.18,
                    label="predicted track")
-    if len(frames):
+    if len(frames) and presence is not None:
+        ax.plot(frames, presence["curve"], color="0.6", lw=0.8, label="presence curve")
+        ax.plot(frames, presence["smoothed"], color="tab:blue", lw=1.4, label="median filtered")
+        ax.plot(frames, presence["p"], color="tab:green", ls="--", lw=1.2, label="P(present)")
+        ax.axhline(presence["threshold"], color="tab:purple", ls="--", lw=0.8,
+                   label=f"P {presence['threshold']:g}: starts an occurrence")
+        ax.axhline(presence["extend"], color="tab:orange", ls=":", lw=0.8,
+                   label=f"P {presence['extend']:g}: extends one")
+    elif len(frames):
         ax.plot(frames, record["scores"], color="0.6", lw=0.8, label=f"score: {label}")
         ax.plot(frames, record["smoothed"], color="tab:blue", lw=1.4, label="median filtered")
         top = float(np.nanmax(np.asarray(record["smoothed"], float))) if len(record["smoothed"]) else 0.0
@@ -245,6 +276,7 @@ def plot_predictions(annotations_path: Path, pred_path: Path, out_dir: Path, cac
     post = (saved or {}).get("postprocess") or {}
     peak_ratio = float(post.get("peak_ratio", peak_ratio))  # the thresholds the run used
     window_ratio = float(post.get("window_ratio", window_ratio))
+    post_cfg = saved_postprocess(post)
     caches: dict[str, Any] = {}
     written = 0
     for spec in iter_query_specs(ann):
@@ -257,7 +289,8 @@ def plot_predictions(annotations_path: Path, pred_path: Path, out_dir: Path, cac
         qs = _query_set(ann, spec)
         stem = f"{spec.clip_uid[:8]}_{spec.annotation_index}_{spec.qset_id}"
         plot_score_curve(record, gt_interval(qs), peak_ratio, window_ratio, out_dir / f"{stem}_scores.png",
-                         label=score_label(saved, record.get("method", "eagle")))
+                         label=score_label(saved, record.get("method", "eagle")),
+                         presence=presence_series(record, post_cfg, crop_frame_of(spec)))
         if cache_dir is not None:
             if spec.clip_uid not in caches:
                 caches[spec.clip_uid] = ClipCache.open(cache_dir, spec.clip_uid)
@@ -269,6 +302,18 @@ def plot_predictions(annotations_path: Path, pred_path: Path, out_dir: Path, cac
             track_overlay(record, gt_boxes, caches[spec.clip_uid], out_dir / f"{stem}_track.png")
         written += 1
     return written
+
+
+def saved_postprocess(post: dict[str, Any]) -> Any:
+    """A run's saved postprocess section -> its PostprocessConfig (None when it does not validate)."""
+    from pydantic import ValidationError
+
+    from eagle_cli.config import PostprocessConfig
+
+    try:
+        return PostprocessConfig(**post)
+    except (TypeError, ValidationError):
+        return None
 
 
 def run_config(pred_path: Path) -> dict[str, Any] | None:
