@@ -294,71 +294,66 @@ def frame_truth_rows(ann: Path, out: Path, truth: Path, name: str, base: dict) -
     return [{**base, "metric": f"{name}.{k}", "value": float(v), "unit": u} for k, (v, u) in values.items()]
 
 
-def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = "eagle") -> list[dict]:
-    """Paired tests of `other` against `base` over queries: the sign test on success (stIoU >= 0.05) and
-    Wilcoxon on stIoU (eval.stats, as `eagle compare`), Wilcoxon on the per-query GT-frame hit rate, and the
-    stAP25 / tAP25 differences with their paired bootstrap 95 % intervals."""
-    import numpy as np
-
-    from eval.stats import compare_vq2d, wilcoxon_p
+def _paired(gt: dict, base: Path, other: Path, name: str, base_name: str
+            ) -> tuple[dict, dict[str, tuple[float, str]]]:
+    """What every paired comparison of `other` against `base` reports: (compare_vq2d's result, the sign
+    test on success and the stAP25 / tAP25 differences with their paired bootstrap 95 % intervals)."""
+    from eval.stats import compare_vq2d
     from eval.vq2d import evaluate_vq2d
 
-    gt = json.loads(ann.read_text())
     ra = evaluate_vq2d(gt, json.loads(base.read_text()))
     rb = evaluate_vq2d(gt, json.loads(other.read_text()))
     cmp = compare_vq2d(ra, rb, n_boot=1000, seed=0, a_name=base_name, b_name=name)
-    ha, hb = query_hit_rates(ann, base), query_hit_rates(ann, other)
-    keys = sorted(set(ha) & set(hb))
-    dh = np.array([hb[k] - ha[k] for k in keys])
     succ = cmp["metrics"]["success"]["sign_test"]
-    row = {"bench": BENCH, "variant": name, "versus": base_name, "queries": cmp["num_queries"]}
-    values = {
-        "success_better": (succ["better"], "queries"),
-        "success_worse": (succ["worse"], "queries"),
-        "success_sign_p": (succ["p"], "p"),
-        "stiou_wilcoxon_p": (cmp["metrics"]["stAP"]["wilcoxon_p"], "p"),
-        "hits_diff": (100 * float(dh.mean()) if dh.size else 0.0, "pts"),
-        "hits_wilcoxon_p": (wilcoxon_p(dh), "p"),
-    }
-    from bench_float16 import compare_predictions
-
-    same = compare_predictions(base, other)  # queries whose window (and boxes) the switch left as they were
-    values["same_window"] = (same["same_window"], "queries")
-    values["same_boxes"] = (same["same_boxes"], "queries")
+    values = {"success_better": (succ["better"], "queries"), "success_worse": (succ["worse"], "queries"),
+              "success_sign_p": (succ["p"], "p")}
     for key, label in (("stAP_25", "stap25"), ("tAP_25", "tap25")):
         mt = cmp["metrics"][key]
         values[f"{label}_diff"] = (mt["diff"], "")
         if mt["ci95"] is not None:  # paired bootstrap over queries, 1000 resamples
             values[f"{label}_ci_lo"], values[f"{label}_ci_hi"] = (mt["ci95"][0], ""), (mt["ci95"][1], "")
-    return [
-        {**row, "metric": f"{name}.vs_{base_name}.{k}", "value": float(v), "unit": u}
-        for k, (v, u) in values.items()
-    ]
+    return cmp, values
 
 
-def rescored_paired_rows(gt: dict, base: Path, other: Path, name: str, base_name: str) -> list[dict]:
-    """A post-processing variant (`other`, challenge predictions rescored from the records of `base`)
-    against `base`, per query: the sign test on success, the stAP25 / tAP25 differences with their paired
-    bootstrap 95 % intervals (1000 resamples) and the queries whose window the variant left as it was."""
-    from bench_float16 import compare_predictions
-
-    from eval.stats import compare_vq2d
-    from eval.vq2d import evaluate_vq2d
-
-    ra, rb = evaluate_vq2d(gt, json.loads(base.read_text())), evaluate_vq2d(gt, json.loads(other.read_text()))
-    cmp = compare_vq2d(ra, rb, n_boot=1000, seed=0, a_name=base_name, b_name=name)
-    succ = cmp["metrics"]["success"]["sign_test"]
-    values = {"success_better": (succ["better"], "queries"), "success_worse": (succ["worse"], "queries"),
-              "success_sign_p": (succ["p"], "p"),
-              "same_window": (compare_predictions(base, other)["same_window"], "queries")}
-    for key, label in (("stAP_25", "stap25"), ("tAP_25", "tap25")):
-        mt = cmp["metrics"][key]
-        values[f"{label}_diff"] = (mt["diff"], "")
-        if mt["ci95"] is not None:
-            values[f"{label}_ci_lo"], values[f"{label}_ci_hi"] = (mt["ci95"][0], ""), (mt["ci95"][1], "")
+def _paired_row_dicts(cmp: dict, values: dict[str, tuple[float, str]], name: str, base_name: str
+                      ) -> list[dict]:
     row = {"bench": BENCH, "variant": name, "versus": base_name, "queries": cmp["num_queries"]}
     return [{**row, "metric": f"{name}.vs_{base_name}.{k}", "value": float(v), "unit": u}
             for k, (v, u) in values.items()]
+
+
+def paired_rows(ann: Path, base: Path, other: Path, name: str, base_name: str = "eagle") -> list[dict]:
+    """Paired tests of `other` against `base` over queries: the sign test on success (stIoU >= 0.05) and
+    Wilcoxon on stIoU (eval.stats, as `eagle compare`), Wilcoxon on the per-query GT-frame hit rate (from
+    both runs' records), the queries whose window and boxes stayed, and the stAP25 / tAP25 differences with
+    their paired bootstrap 95 % intervals."""
+    import numpy as np
+    from bench_float16 import compare_predictions
+
+    from eval.stats import wilcoxon_p
+
+    cmp, values = _paired(json.loads(ann.read_text()), base, other, name, base_name)
+    ha, hb = query_hit_rates(ann, base), query_hit_rates(ann, other)
+    dh = np.array([hb[k] - ha[k] for k in sorted(set(ha) & set(hb))])
+    same = compare_predictions(base, other)  # queries whose window (and boxes) the switch left as they were
+    values |= {
+        "stiou_wilcoxon_p": (cmp["metrics"]["stAP"]["wilcoxon_p"], "p"),
+        "hits_diff": (100 * float(dh.mean()) if dh.size else 0.0, "pts"),
+        "hits_wilcoxon_p": (wilcoxon_p(dh), "p"),
+        "same_window": (same["same_window"], "queries"),
+        "same_boxes": (same["same_boxes"], "queries"),
+    }
+    return _paired_row_dicts(cmp, values, name, base_name)
+
+
+def rescored_paired_rows(gt: dict, base: Path, other: Path, name: str, base_name: str) -> list[dict]:
+    """A post-processing variant (`other`, challenge predictions rescored from the records of `base`, so
+    without records of its own) against `base`: the rows of `_paired` and the queries whose window stayed."""
+    from bench_float16 import compare_predictions
+
+    cmp, values = _paired(gt, base, other, name, base_name)
+    values["same_window"] = (compare_predictions(base, other)["same_window"], "queries")
+    return _paired_row_dicts(cmp, values, name, base_name)
 
 
 # the EAGLE variants paired against the template on the same features (what EAGLE adds to it)

@@ -122,7 +122,7 @@ def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None],
     from eagle_cli.vq2d.diagnose import diagnose_record, truth_problems
 
     entries = read_frame_truth(path)["queries"]
-    diags, present, problems = {}, {}, []
+    diags, truth, problems = {}, {}, []
     for i, q in enumerate(queries):
         record = records.get(i)
         if record is None or not q.gt.get("response_track"):
@@ -132,10 +132,10 @@ def frame_truth_diagnoses(path: Path, records: dict[int, dict[str, Any] | None],
         problems += bad
         if not bad:
             diags[i] = diagnose_record(record, q.gt, entry["present"], entry.get("in_view"))
-            present[i] = entry
+            truth[i] = entry
     if problems:
         raise InputError(f"{path}: frame truth does not cover the queries of the run", problems)
-    return diags, present
+    return diags, truth
 
 
 def _panel_images(r: dict[str, Any], q: Any, pred: Path, img: Path, post: Any, cache_dir: Path | None,
@@ -230,7 +230,7 @@ def build_report(
         r["object_title"] = q.gt.get("object_title")
     shown = panel_queries(rows, opt.panels)
     records = read_records(pred, gt, queries, list(range(len(queries))) if truth_path is not None else shown)
-    diags, present = ({}, {}) if truth_path is None else frame_truth_diagnoses(truth_path, records, queries)
+    diags, truth = ({}, {}) if truth_path is None else frame_truth_diagnoses(truth_path, records, queries)
     for i, d in diags.items():
         rows[i].update(cause=d.cause, presence_auc=d.presence_auc, window_precision=100 * d.precision,
                        window_recall=100 * d.recall)
@@ -292,7 +292,7 @@ def build_report(
         try:
             for i in shown:
                 images, notes = _panel_images(rows[i], queries[i], pred, img, post, cache_dir, caches,
-                                              records.get(i), present.get(i))
+                                              records.get(i), truth.get(i))
                 panels.append(html.panel(rows[i], images, "; ".join(notes)))
         finally:
             for c in caches.values():
@@ -310,7 +310,7 @@ def build_report(
                  + ("; yellow: the frames where the target is present (frame truth, every occurrence)"
                     if truth_path else "")
                  + ("; violet: annotated absent, but part of the target in view"
-                    if any((t or {}).get("in_view") and any(t["in_view"]) for t in present.values()) else "")
+                    if any(any(t.get("in_view") or ()) for t in truth.values()) else "")
                  + ". Frames: GT box green, prediction red.</p>")
         if post_note:
             intro += f'<p class="muted">{html.escape(post_note)}</p>'
