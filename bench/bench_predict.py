@@ -88,9 +88,12 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     "presence_in_view_calibration": ("eagle_presence", "presence", [
         "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=8.1323",
         "postprocess.presence_offset=1.3538"]),
+    # the presence rule ranking queries by the window's mean P alone (`postprocess.presence_score`)
+    "presence_mean_p_score": ("eagle_presence", "presence", [
+        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_score=mean_p"]),
 }
 # post-processing variants paired against the run whose records they rescore
-POST_PAIRED = ("presence_in_view_calibration",)
+POST_PAIRED = ("presence_in_view_calibration", "presence_mean_p_score")
 # variants paired against another than EAGLE's default (what the one switch changes)
 PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence",
                "eagle_presence_float32": "eagle_presence"}

@@ -364,6 +364,13 @@ class PostprocessConfig(_Section):
     absent_gap: int = Field(
         2, ge=0, description="rule=presence: the longest run of absent-looking frames a window may bridge"
     )
+    presence_score: Literal["contrast", "mean_p"] = Field(
+        "contrast", description="rule=presence: the query score, which ranks queries against each other "
+        "(tAP, stAP): 'contrast' = the window's mean P(present) x the spread of its query's curve (the "
+        "two-class means' difference, in the curve's own units, which are the same for every query); "
+        "'mean_p' = the window's mean P alone (P sits on each query's own scale, so most windows' mean P is "
+        "near 1 whatever the clip)",
+    )
 
     @field_validator("median_window")
     @classmethod

@@ -103,10 +103,31 @@ def test_a_later_weak_occurrence_beats_an_earlier_strong_one() -> None:
     rel = PostprocessConfig(median_window=1, crop_exclusion=-1)
     lo_r, hi_r, _, _, _ = select_response_window(np.arange(40), s, rel, query_frame=40)
     assert (lo_r, hi_r) == (5, 14)
-    # the query score is the window's mean P: sigmoid(8 u) with u = (0.6 - (0.1 + m_hi) / 2) / (m_hi - 0.1)
+    # the window's mean P is sigmoid(8 u) with u = (0.6 - (0.1 + m_hi) / 2) / (m_hi - 0.1); the default
+    # query score ('contrast') multiplies it by the split's spread m_hi - 0.1, 'mean_p' is P alone
     m_hi = (10 * 0.95 + 4 * 0.6) / 14
     u = (0.6 - (0.1 + m_hi) / 2) / (m_hi - 0.1)
-    assert score == pytest.approx(1 / (1 + np.exp(-8 * u)))
+    p = 1 / (1 + np.exp(-8 * u))
+    assert score == pytest.approx(p * (m_hi - 0.1))
+    *_, score_p, _, _ = select_presence_window(np.arange(40), s, cfg(presence_score="mean_p"), query_frame=40)
+    assert score_p == pytest.approx(p)
+
+
+def test_the_contrast_score_ranks_the_clearer_query_first() -> None:
+    # two queries whose windows sit at the same place on their own scales (u = +1/2, the same P), one
+    # standing out by 0.8 from its background, the other by 0.1
+    clear, faint = np.full(30, 0.1), np.full(30, 0.5)
+    clear[20:25], faint[20:25] = 0.9, 0.6
+    p = 1 / (1 + np.exp(-8 * 0.5))
+    scores = {}
+    for kind in ("contrast", "mean_p"):
+        for name, curve in (("clear", clear), ("faint", faint)):
+            lo, hi, scores[kind, name], _, _ = select_presence_window(
+                np.arange(30), curve, cfg(presence_score=kind), query_frame=30)
+            assert (lo, hi) == (20, 24)
+    assert scores["mean_p", "clear"] == pytest.approx(p) and scores["mean_p", "faint"] == pytest.approx(p)
+    assert scores["contrast", "clear"] == pytest.approx(0.8 * p)
+    assert scores["contrast", "faint"] == pytest.approx(0.1 * p)
 
 
 def test_hysteresis_extends_an_occurrence_but_never_starts_one() -> None:

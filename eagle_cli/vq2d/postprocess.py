@@ -241,8 +241,9 @@ def select_presence_window(
     Same inputs and outputs as `select_response_window`. The median-filtered curve is calibrated to
     P(present) (`presence_probability`) and cut into occurrences (`presence_runs`); the window is the most
     recent occurrence (a later weak occurrence beats an earlier strong one once it passes the threshold),
-    so it never spans more than `absent_gap` absent-looking frames. The query score is the window's mean
-    P, comparable across queries. No frame passes: the single most likely frame ("none_present")."""
+    so it never spans more than `absent_gap` absent-looking frames. The query score (`presence_query_score`)
+    is the window's mean P, times the split's spread with presence_score='contrast'. No frame passes: the
+    single most likely frame ("none_present")."""
     frames, n, s, smoothed, info = smooth_before_query(frames, scores, cfg, query_frame)
     if info["fallback"] is not None:
         return 0, -1, 0.0, smoothed, info
@@ -255,7 +256,20 @@ def select_presence_window(
         lo = hi = int(np.argmax(p))
     info["peak_idx"] = lo + int(np.argmax(p[lo : hi + 1]))
     info["surviving_peaks"] = [int(b) for _, b in runs]
-    return lo, hi, float(np.mean(p[lo : hi + 1])), smoothed, info
+    return lo, hi, presence_query_score(p[lo : hi + 1], split, cfg.presence_score), smoothed, info
+
+
+def presence_query_score(p_window: np.ndarray, split: dict[str, float], kind: str) -> float:
+    """(k,) P(present) of a window's frames and its query's split (`curve_units`) -> the query score:
+    'mean_p' = mean P; 'contrast' = mean P x (high_mean - low_mean). P is on each query's own scale, so a
+    clear window reads P near 1 in every query; the spread is in the curve's units, the same for all
+    queries, and says how far this query's present frames stand out from its absent ones."""
+    mean_p = float(np.mean(p_window))
+    if kind == "mean_p":
+        return mean_p
+    if kind != "contrast":
+        raise ValueError(f"unknown presence_score {kind!r}")
+    return mean_p * max(0.0, float(split["high_mean"] - split["low_mean"]))
 
 
 def early_stop_reached(
