@@ -28,8 +28,10 @@ from tests.regression_gate import (  # noqa: E402
     GATED,
     TOL_ABS,
     TOL_REL,
+    TOL_REL_CONTINUOUS,
     dataset_hash,
     run_pipeline,
+    tolerance_for,
 )
 
 # vector kernels off: numpy above x86-64-v2, torch's ATen dispatch, OpenCV's AVX family; one thread
@@ -60,10 +62,14 @@ def run_in_subprocess(env_extra: dict[str, str], root: Path) -> dict:
     return gated(json.loads(line[len("METRICS "):]))
 
 
-def max_rel_diff(a: dict, b: dict) -> tuple[float, str]:
+def max_rel_diff(a: dict, b: dict, keys_tol: float | None = None) -> tuple[float, str]:
+    """The largest relative difference of the gated metrics of b from a, and where; with `keys_tol`,
+    only over the metrics whose tolerance (`tolerance_for`) is that one."""
     worst, where = 0.0, ""
     for g, keys in a.items():
         for k, v in keys.items():
+            if keys_tol is not None and tolerance_for(k) != keys_tol:
+                continue
             w = b[g][k]
             if isinstance(v, float) and math.isnan(v) and isinstance(w, float) and math.isnan(w):
                 continue
@@ -102,9 +108,13 @@ def main() -> None:
         if args.variants:
             scalar = run_in_subprocess(SCALAR_ENV, Path(td) / "scalar")
             rel, where = max_rel_diff(metrics, scalar)
+            rel_exact, where_exact = max_rel_diff(metrics, scalar, TOL_REL)
             variation = {
                 "max_rel_diff": rel,
                 "where": where or "none (bit-identical)",
+                # the metrics gated at TOL_REL (every one but VQ3D L2 and angle)
+                "max_rel_diff_tol_rel": rel_exact,
+                "where_tol_rel": where_exact or "none (bit-identical)",
                 "how": "pipeline rerun in a fresh process with " + ", ".join(
                     f"{k}={v}" for k, v in SCALAR_ENV.items()),
                 "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
@@ -118,7 +128,7 @@ def main() -> None:
             "dataset": DATASET,
             "dataset_sha256": dataset_hash(r["paths"]["ann"]),
             "config_hash": r["config_hash"],
-            "tolerance": {"rel": TOL_REL, "abs": TOL_ABS},
+            "tolerance": {"rel": TOL_REL, "rel_continuous": TOL_REL_CONTINUOUS, "abs": TOL_ABS},
             "cpu_variation": variation,
             "metrics": metrics,
         }

@@ -6,16 +6,17 @@ deterministic, so the baseline (tests/regression/baseline.json) holds the exact 
 hashes and the dataset (with its seed); it changes only through `make regression-update`
 (scripts/regression_update.py), which also rewrites the README lines that quote it.
 
-Tolerance (TOL_REL, TOL_ABS): the outputs are bit-identical run to run on one machine. On another CPU
-the float kernels (SIMD width, FMA, BLAS / torch reduction order) change last bits, and the continuous
-metrics carry that through (VQ3D L2 and angle go through depth medians and a 3D fit). Measured by
-`scripts/regression_update.py --variants`: the pipeline rerun in a fresh process with numpy's
-AVX2/AVX-512 kernels disabled (NPY_DISABLE_CPU_FEATURES), torch's vector kernels off
-(ATEN_CPU_CAPABILITY=default), OpenCV's AVX family off and one thread, as a stand-in for another CPU.
-On 2026-12-15 every 2D metric was bit-identical and VQ3D L2 moved by 6.4e-9 relative (recorded in
-the baseline as "cpu_variation"). TOL_REL = 1e-6 is 150 times that, while the discrete metrics of 6
-queries move in steps of at least 1/36 (AP) or 1/6 (success) of their value range, and a real model
-change moves L2 by millimetres (1e-3 relative), not micrometres.
+Tolerance (TOL_REL, TOL_REL_CONTINUOUS, TOL_ABS): the outputs are bit-identical run to run on one
+machine. On another CPU the float kernels (SIMD width, FMA, BLAS / torch reduction order) change last
+bits. Measured by `scripts/regression_update.py --variants`: the pipeline rerun in a fresh process with
+numpy's AVX2/AVX-512 kernels disabled (NPY_DISABLE_CPU_FEATURES), torch's vector kernels off
+(ATEN_CPU_CAPABILITY=default), OpenCV's AVX family off and one thread, as a stand-in for another CPU
+(recorded in the baseline as "cpu_variation"). On 2026-12-25 every 2D metric was bit-identical, so the
+2D metrics keep TOL_REL = 1e-6, while the discrete metrics of 6 queries move in steps of at least 1/36
+(AP) or 1/6 (success) of their value range. VQ3D L2 and angle moved by 5.1e-5 and 5.6e-5 relative (42
+micrometres of L2; 6.4e-9 and 2.5e-8 on 2026-12-15, before the features were kept in float16). They get
+TOL_REL_CONTINUOUS = 5e-4, nine times that and below the millimetres (1e-3 relative) by which a real
+model change moves L2.
 """
 
 from __future__ import annotations
@@ -43,7 +44,9 @@ METHOD_ARGS = {
 }
 LOWER_IS_BETTER = {"L2", "angle"}
 TOL_REL = 1e-6
+TOL_REL_CONTINUOUS = 5e-4  # the continuous VQ3D metrics (CONTINUOUS)
 TOL_ABS = 1e-12
+CONTINUOUS = {"L2", "angle"}
 GATED = {  # metrics the gate checks, per group (num_queries is checked exactly)
     "vq2d_eagle": ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries"),
     "vq2d_template": ("tAP", "tAP_25", "stAP", "stAP_25", "recovery", "success", "num_queries"),
@@ -108,10 +111,15 @@ def dataset_hash(ann_path: Path) -> str:
     return hashlib.sha256(Path(ann_path).read_bytes()).hexdigest()[:16]
 
 
-def within(value: float, ref: float) -> bool:
+def tolerance_for(key: str) -> float:
+    """The relative tolerance of a gated metric: TOL_REL_CONTINUOUS for VQ3D L2 and angle, else TOL_REL."""
+    return TOL_REL_CONTINUOUS if key in CONTINUOUS else TOL_REL
+
+
+def within(value: float, ref: float, rel: float = TOL_REL) -> bool:
     if value != value and ref != ref:  # both NaN (e.g. an undefined mean angle): unchanged
         return True
-    return abs(value - ref) <= max(TOL_ABS, TOL_REL * abs(ref))
+    return abs(value - ref) <= max(TOL_ABS, rel * abs(ref))
 
 
 def compare_with_baseline(metrics: dict[str, Any], baseline: dict[str, Any]) -> tuple[list[str], list[str]]:
@@ -135,7 +143,7 @@ def compare_with_baseline(metrics: dict[str, Any], baseline: dict[str, Any]) -> 
                 if got != ref:
                     worse.append(f"{group}.num_queries = {got}, baseline {ref}")
                 continue
-            if within(got, ref):
+            if within(got, ref, tolerance_for(key)):
                 continue
             up = (got < ref) if key in LOWER_IS_BETTER else (got > ref)
             line = f"{group}.{key} = {got!r}, baseline {ref!r} ({got - ref:+.6g})"

@@ -17,9 +17,12 @@ from eagle_cli.cli.main import run_cli
 from tests.regression_gate import (
     BASELINE,
     DATASET,
+    TOL_REL,
+    TOL_REL_CONTINUOUS,
     compare_with_baseline,
     dataset_hash,
     run_pipeline,
+    tolerance_for,
     within,
 )
 
@@ -80,7 +83,21 @@ def test_gate_tolerance_and_directions():
     # L2: lower is better
     assert [b.split(" ")[0] for b in better] == ["vq2d_eagle.recovery", "vq3d_eagle.L2"]
     assert not within(0.5 * (1 + 2e-6), 0.5) and within(0.0, 1e-13)
+    # VQ3D L2 and angle carry the float kernels' last bits through the 3D fit: 5e-4 relative
+    near = {**base["metrics"], "vq3d_eagle": {"L2": 1.0 + 4e-4, "angle": float("nan")}}
+    assert compare_with_baseline(near, base) == ([], [])
+    far = {**base["metrics"], "vq3d_eagle": {"L2": 1.0 + 6e-4, "angle": float("nan")}}
+    assert [w.split(" ")[0] for w in compare_with_baseline(far, base)[0]] == ["vq3d_eagle.L2"]
+    assert tolerance_for("tAP_25") == TOL_REL and tolerance_for("angle") == TOL_REL_CONTINUOUS
     assert compare_with_baseline({}, base)[0][0].startswith("vq2d_eagle.tAP_25: missing")
+
+
+def test_the_tolerances_cover_the_measured_cpu_variation(baseline):
+    # the baseline's own measurement on another CPU's kernels (make regression-update --variants): each
+    # tolerance at least five times the largest change it has to let through
+    v = baseline["cpu_variation"]
+    assert 5 * v["max_rel_diff"] <= TOL_REL_CONTINUOUS, v
+    assert 5 * v["max_rel_diff_tol_rel"] <= TOL_REL, v
 
 
 def test_every_query_is_scored(pipeline):
