@@ -62,6 +62,11 @@ def _ints(a: Any) -> np.ndarray:
     return np.asarray(a, dtype=np.int64).reshape(-1)
 
 
+def _bools(a: Any) -> np.ndarray:
+    """A per-clip-frame 0/1 list (present, in_view) -> (N,) bool."""
+    return np.asarray(a).reshape(-1).astype(bool)
+
+
 def _boxes(a: Any, n: int, name: str) -> np.ndarray:
     out = np.asarray(a, dtype=np.float64).reshape(-1, 4) if n else np.zeros((0, 4))
     if out.shape != (n, 4):
@@ -76,7 +81,7 @@ def presence_auc(scores: Sequence[float], present: Sequence[bool]) -> float:
     By ranks, O(n log n): tied scores share their mean rank, AUC = (R+ - P (P + 1) / 2) / (P N) with R+
     the positives' rank sum (Mann-Whitney U / (P N))."""
     s = np.asarray(scores, dtype=np.float64).reshape(-1)
-    y = np.asarray(present).reshape(-1).astype(bool)
+    y = _bools(present)
     if s.shape != y.shape:
         raise ValueError(f"scores {s.shape} and labels {y.shape} differ in length")
     if not np.all(np.isfinite(s)):
@@ -108,7 +113,7 @@ def answer_vs_absent(
     s = np.asarray(scores, dtype=np.float64).reshape(-1)
     if s.shape != f.shape:
         raise ValueError(f"frames {f.shape} and scores {s.shape} differ in length")
-    pres = np.asarray(present).reshape(-1).astype(bool)
+    pres = _bools(present)
     if f.size and (f.min() < 0 or f.max() >= pres.size):
         raise ValueError(f"frame {int(f.max())} outside the {pres.size} frames of the presence array")
     on_gt = np.isin(f, _ints(gt_frames))
@@ -119,7 +124,7 @@ def answer_vs_absent(
 
 
 def _in_view_mask(in_view: Sequence[bool], n: int) -> np.ndarray:
-    m = np.asarray(in_view).reshape(-1).astype(bool)
+    m = _bools(in_view)
     if m.size != n:
         raise ValueError(f"in_view has {m.size} frames, the presence array {n}")
     return m
@@ -208,7 +213,7 @@ def size_bins(gt: np.ndarray, frame_area: Sequence[float] | float) -> np.ndarray
 
 def longest_run(mask: Sequence[bool]) -> int:
     """Length of the longest run of consecutive True values of an (n,) mask (0 for none)."""
-    m = np.asarray(mask).reshape(-1).astype(bool)
+    m = _bools(mask)
     if not m.any():
         return 0
     edges = np.diff(np.r_[0, m.astype(np.int8), 0])
@@ -235,7 +240,7 @@ def failure_cause(window_frames: Sequence[int], gt_frames: Sequence[int], presen
     w = _ints(window_frames)
     if w.size == 0:
         return MISSED
-    pres = np.asarray(present).reshape(-1).astype(bool)
+    pres = _bools(present)
     if w.min() < 0 or w.max() >= pres.size:
         raise ValueError(f"window frame {int(w.max())} outside the {pres.size} frames of the presence array")
     iou = np.asarray(window_iou, dtype=np.float64).reshape(-1)
@@ -293,7 +298,7 @@ def window_composition(window_frames: Sequence[int], gt_frames: Sequence[int], p
     frames (on the GT track, on another occurrence, absent but in view, absent): four counts summing to the
     window's size."""
     w = np.unique(_ints(window_frames))
-    pres = np.asarray(present).reshape(-1).astype(bool)
+    pres = _bools(present)
     seen = _in_view_mask(in_view, pres.size)
     on_gt = np.isin(w, _ints(gt_frames))
     other = ~on_gt & pres[w]
@@ -324,7 +329,7 @@ def diagnose_query(
     wb = _boxes(window_boxes, wf.size, "window_boxes")
     gf = _ints(gt_frames)
     gb = _boxes(gt_boxes, gf.size, "gt_boxes")
-    pres = np.asarray(present).reshape(-1).astype(bool)
+    pres = _bools(present)
     bad = [int(v) for v in (*f, *wf) if not 0 <= v < pres.size]
     if bad:
         raise ValueError(f"frame {bad[0]} outside the {pres.size} frames of the presence array")
