@@ -49,6 +49,15 @@ def tap_maps(feat: torch.Tensor, filt: torch.Tensor) -> torch.Tensor:
     return taps.view(n, d * kh * kw, h, w)
 
 
+def tap_maps_channels_last(feat: torch.Tensor, filt: torch.Tensor) -> torch.Tensor:
+    """(N, H, W, C) channels-last features x (D, C, kh, kw) -> (N, D kh kw, H, W): `tap_maps` of the same
+    features, as one product that reads each cell's channels contiguously."""
+    n, h, w, c = feat.shape
+    d, _, kh, kw = filt.shape
+    taps = torch.matmul(feat.reshape(n, h * w, c), filt.permute(1, 0, 2, 3).reshape(c, d * kh * kw))
+    return taps.transpose(1, 2).reshape(n, d * kh * kw, h, w)
+
+
 def correlate_taps(taps: torch.Tensor, kernel: int | tuple[int, int], padding: int) -> torch.Tensor:
     """(N, D kh kw, H, W) tap maps (`tap_maps`) -> (N, D, H+2p-kh+1, W+2p-kw+1): the zero-padded shifted
     sum, i.e. the correlation of the features the taps came from with the filter."""

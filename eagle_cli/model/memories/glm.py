@@ -37,6 +37,7 @@ from eagle_cli.model.learners.filters import (
     default_padding,
     filter_output_offset,
     tap_maps,
+    tap_maps_channels_last,
 )
 from eagle_cli.model.learners.residuals import GLMResidual
 from eagle_cli.model.learners.steepest_descent import (
@@ -45,6 +46,7 @@ from eagle_cli.model.learners.steepest_descent import (
     steepest_descent_unrolled,
 )
 from eagle_cli.model.memories.bank import MemoryBank, mask_bbox, mask_centroid
+from eagle_cli.model.resample import resample_bilinear, resample_bilinear_hwc
 
 MIN_FACTOR, MAX_FACTOR = 0.15, 3.0
 
@@ -81,16 +83,29 @@ def rms_cell_norm(feat: torch.Tensor) -> torch.Tensor:
     return (feat * feat).sum(1).mean(dim=(-2, -1)).sqrt()
 
 
+def resampled_size(shape: tuple[int, ...], factor: float) -> tuple[int, int]:
+    """(.., H, W) -> (h, w) = the sides times `factor`, rounded, at least 4 cells."""
+    return max(4, int(round(shape[-2] * factor))), max(4, int(round(shape[-1] * factor)))
+
+
+def banded_resample_applies(feat: torch.Tensor, factor: float) -> bool:
+    """Whether `feat` is shrunk by `resample_bilinear`'s banded products: antialiased shrinking on the
+    CPU, outside autograd (PyTorch's CPU kernel for it is scalar code, about 2-4x slower here)."""
+    return factor < 1 and feat.device.type == "cpu" and not feat.requires_grad
+
+
 def resample_features(
     feat: torch.Tensor, factor: float, rms_in: torch.Tensor | None = None
 ) -> tuple[torch.Tensor, float, float]:
     """(B, C, H, W) -> (B, C, h, w) with h = round(H * factor); returns the exact per-axis factors.
     `rms_in`: `rms_cell_norm(feat)` when the caller already has it (one per frame, for all scales)."""
-    h = max(4, int(round(feat.shape[-2] * factor)))
-    w = max(4, int(round(feat.shape[-1] * factor)))
+    h, w = resampled_size(feat.shape, factor)
     if (h, w) == tuple(feat.shape[-2:]):
         return feat, 1.0, 1.0
-    out = F.interpolate(feat, size=(h, w), mode="bilinear", align_corners=False, antialias=factor < 1)
+    if banded_resample_applies(feat, factor):
+        out = resample_bilinear(feat, (h, w), antialias=True)
+    else:
+        out = F.interpolate(feat, size=(h, w), mode="bilinear", align_corners=False, antialias=factor < 1)
     # keep the RMS cell norm: smoothing by the resampling must not bias the scale selection
     rms_in = rms_cell_norm(feat) if rms_in is None else rms_in
     rms_out = rms_cell_norm(out).clamp(min=1e-8)
@@ -288,6 +303,19 @@ class LocalisationModel:
         floor = self.cfg.response_floor
         return ((h / self.h_ref - floor) / (1.0 - floor)).clamp(0.0, 1.0)
 
+    def _response_channels_last(
+        self, feats: torch.Tensor, factor: float, rms_in: torch.Tensor
+    ) -> tuple[torch.Tensor, float, float]:
+        """feats (B, C, H, W) -> (h (B, 1, ho, wo), fy, fx): `apply_filter` of `resample_features(feats,
+        factor, rms_in)` with the filter c, computed on the channels-last map the banded resampling
+        leaves: its RMS norm and the tap product then read the channels contiguously, and the norm's
+        scale is applied to the one response map instead of the C resampled channels."""
+        hs, ws = resampled_size(feats.shape, factor)
+        fr = resample_bilinear_hwc(feats, (hs, ws), antialias=True)  # (B, h, w, C)
+        rms_out = (fr * fr).sum(-1).mean(dim=(-2, -1)).sqrt().clamp(min=1e-8)
+        h = correlate_taps(tap_maps_channels_last(fr, self.c), self.k, self.p)
+        return h * (rms_in / rms_out)[:, None, None, None], hs / feats.shape[-2], ws / feats.shape[-1]
+
     def respond(self, feats: torch.Tensor, scales: tuple[float, ...] | None = None) -> GLMResponse:
         """feats (B, C, H, W) native cells -> best-scale response per frame, on the native grid
         (`scales` overrides cfg.scales; training uses (1.0,))."""
@@ -305,9 +333,12 @@ class LocalisationModel:
             factor = min(self.query_factor * rho, max(self.cfg.max_factor, self.query_factor))
             rhos.append(factor / self.query_factor)
             if factor not in done:  # capped scales share one factor: the same map, computed once
-                fr, fy, fx = resample_features(src, factor, rms_in)
                 # (B, 1, ho, wo)
-                h = correlate_taps(fr, self.k, self.p) if taps else apply_filter(fr, self.c, self.p)
+                if not taps and banded_resample_applies(src, factor):
+                    h, fy, fx = self._response_channels_last(src, factor, rms_in)
+                else:
+                    fr, fy, fx = resample_features(src, factor, rms_in)
+                    h = correlate_taps(fr, self.k, self.p) if taps else apply_filter(fr, self.c, self.p)
                 ho, wo = h.shape[-2:]
                 # native cell centres -> output indices of the resampled map
                 iy = (torch.arange(hn, dtype=feats.dtype) + 0.5) * fy - off
