@@ -148,6 +148,20 @@ def test_amm_bank_rules_through_the_model() -> None:
     assert off.bank.frames == [-1, -1]
 
 
+def test_amm_read_out_channel_is_channel_zero_of_the_full_filter_output() -> None:
+    # the weight-free fusion computes only channel 0 (a one-filter correlation by taps); against the
+    # D-channel convolution of the same learned sigma, and the calibrated foreground read from either
+    amm = AppearanceModel(AMMConfig(n_init=3))
+    feat = _feat_map()
+    amm.set_query([amm.make_sample(feat, _square_mask(100, 100, 64), 8, FULL)])
+    noise = torch.randn(2, *feat.shape, generator=torch.Generator().manual_seed(4))
+    frames = feat[None] + 0.1 * noise
+    full, one = amm.apply(frames), amm.apply_readout(frames)
+    assert full.shape[1] == amm.sigma.shape[0] > 1 and one.shape == (2, 1, *full.shape[-2:])
+    assert torch.allclose(one[:, 0], full[:, 0], rtol=1e-5, atol=1e-5 * float(full[:, 0].abs().max()))
+    assert torch.allclose(amm.foreground(one), amm.foreground(full), atol=1e-5)
+
+
 def test_amm_sample_crop_is_on_the_cell_grid_with_zero_padding() -> None:
     amm = AppearanceModel(AMMConfig())
     feat = _feat_map()

@@ -97,7 +97,7 @@ class TrackerState:
 class FrameStep:
     """One frame through both memories and the fusion (`EagleLocalizer.step`), on the native cell grid."""
 
-    amm_out: torch.Tensor  # (B, D, H, W) A_sigma(F)
+    amm_out: torch.Tensor  # (B, D, H, W) A_sigma(F); with the weight-free fusion only channel 0, (B, 1, H, W)
     glm: GLMResponse  # the GLM's best-scale response
     logits: torch.Tensor | None  # (B, H, W) the learned decoder's logits; None with the weight-free fusion
     p: torch.Tensor  # (B, H, W) fused foreground probability in [0, 1]
@@ -339,7 +339,8 @@ class EagleLocalizer:
         st = self.state
         assert st is not None, "initialize first"
         t0 = time.process_time()
-        amm_out = st.amm.apply(feat)
+        # the weight-free fusion reads channel 0 alone: the other D - 1 are not computed then
+        amm_out = st.amm.apply(feat) if self.learned_fusion is not None else st.amm.apply_readout(feat)
         t1 = time.process_time()
         resp = st.glm.respond(feat, scales)
         t2 = time.process_time()

@@ -33,10 +33,10 @@ def apply_filter(feat: torch.Tensor, filt: torch.Tensor, padding: int | None = N
 def correlate_by_taps(feat: torch.Tensor, filt: torch.Tensor, padding: int) -> torch.Tensor:
     """`F.conv2d(feat, filt, padding=padding)` as one matrix product over the channels (`tap_maps`) and a
     shifted sum of the k x k tap maps (`correlate_taps`). The same correlation up to float rounding (about
-    1e-6 relative), and 4-5x faster on a CPU for one output channel (the GLM's filter), which the
-    convolution kernels handle poorly; (N, C, H, W) x (D, C, kh, kw) -> (N, D, Ho, Wo)."""
-    xp = F.pad(feat, (padding,) * 4) if padding else feat  # taps of the zero-padded map: padding 0 after
-    return correlate_taps(tap_maps(xp, filt), tuple(filt.shape[-2:]), 0)
+    1e-6 relative), and 4-5x faster on a CPU for one output channel (the GLM's filter, the AMM's read-out
+    channel), which the convolution kernels handle poorly; (N, C, H, W) x (D, C, kh, kw) -> (N, D, Ho, Wo).
+    The zero padding goes on the D kh kw tap maps, not the C channels: the taps of zeros are zeros."""
+    return correlate_taps(tap_maps(feat, filt), tuple(filt.shape[-2:]), padding)
 
 
 def tap_maps(feat: torch.Tensor, filt: torch.Tensor) -> torch.Tensor:

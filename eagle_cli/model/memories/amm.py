@@ -224,6 +224,12 @@ class AppearanceModel:
         assert self.sigma is not None, "set_query first"
         return apply_filter(feats, self.sigma, default_padding(self.cfg.kernel_size))
 
+    def apply_readout(self, feats: torch.Tensor) -> torch.Tensor:
+        """Channel 0 of A_sigma(F) alone, (B, C, H, W) -> (B, 1, H, W): all that `foreground` reads, as
+        one filter's correlation (a product over the channels, about 4x faster than all D on a CPU)."""
+        assert self.sigma is not None, "set_query first"
+        return apply_filter(feats, self.sigma[:1], default_padding(self.cfg.kernel_size))
+
     def foreground(self, out: torch.Tensor) -> torch.Tensor:
         """Weight-free decoder read-out: channel 0 calibrated to the query's levels, (B, H, W) in [0, 1]."""
         return ((out[:, 0] - self.bg_ref) / (self.fg_ref - self.bg_ref)).clamp(0.0, 1.0)
