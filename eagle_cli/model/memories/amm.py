@@ -226,7 +226,8 @@ class AppearanceModel:
 
     def apply_readout(self, feats: torch.Tensor) -> torch.Tensor:
         """Channel 0 of A_sigma(F) alone, (B, C, H, W) -> (B, 1, H, W): all that `foreground` reads, as
-        one filter's correlation (a product over the channels, about 4x faster than all D on a CPU)."""
+        one filter's correlation (a product over the channels: on a CPU about 3x faster than the
+        convolution for the weight-free label's D = 3 channels)."""
         assert self.sigma is not None, "set_query first"
         return apply_filter(feats, self.sigma[:1], default_padding(self.cfg.kernel_size))
 
