@@ -5,7 +5,9 @@ The weights are those of `F.interpolate(mode="bilinear", align_corners=False)`, 
 (w, W) weights along W, then (h, H) weights along H (the order PyTorch's kernel uses, so the two agree
 to float32 rounding). Each output index reads only a few neighbouring inputs, so every pass runs as
 products of small blocks of the band instead of one dense matrix: on one CPU thread about twice as fast
-as PyTorch's antialiased kernel at the GLM's sizes (bench/), and differentiable like any matmul.
+as PyTorch's antialiased kernel at the GLM's sizes (56 channels, 112 -> 42-101 cells;
+bench/bench_resample.py). CPU tensors only, and no autograd (the products write into one output buffer):
+the GLM falls back to F.interpolate otherwise.
 """
 
 from __future__ import annotations

@@ -90,7 +90,7 @@ def resampled_size(shape: tuple[int, ...], factor: float) -> tuple[int, int]:
 
 def banded_resample_applies(feat: torch.Tensor, factor: float) -> bool:
     """Whether `feat` is shrunk by `resample_bilinear`'s banded products: antialiased shrinking on the
-    CPU, outside autograd (PyTorch's CPU kernel for it is scalar code, about 2-4x slower here)."""
+    CPU, outside autograd (PyTorch's CPU kernel for it is scalar code, about 2x slower here)."""
     return factor < 1 and feat.device.type == "cpu" and not feat.requires_grad
 
 
