@@ -312,7 +312,7 @@ class LocalisationModel:
         scale is applied to the one response map instead of the C resampled channels."""
         hs, ws = resampled_size(feats.shape, factor)
         fr = resample_bilinear_hwc(feats, (hs, ws), antialias=True)  # (B, h, w, C)
-        rms_out = (fr * fr).sum(-1).mean(dim=(-2, -1)).sqrt().clamp(min=1e-8)
+        rms_out = rms_cell_norm(fr.permute(0, 3, 1, 2)).clamp(min=1e-8)  # a view: no copy
         h = correlate_taps(tap_maps_channels_last(fr, self.c), self.k, self.p)
         return h * (rms_in / rms_out)[:, None, None, None], hs / feats.shape[-2], ws / feats.shape[-1]
 
