@@ -45,14 +45,14 @@ bench: $(STAMP)
 
 # the real held-out sets, the tracking dev set and the synth bench with the presence rule: every variant the
 # accuracy report compares there (~1 h on 2 cores)
-REAL_VARIANTS := eagle eagle_presence template_features
+REAL_VARIANTS := eagle eagle_presence presence_backbone_taps template_features template_presence_taps
 
 .PHONY: bench-real
 bench-real: $(STAMP)
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_track_heldout.json
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset track_dev --variants $(REAL_VARIANTS) --json bench/results/predict_track_dev.json
 	$(BIN)/python bench/bench_predict.py --workers 2 --dataset real_heldout --variants $(REAL_VARIANTS) --json bench/results/predict_real_heldout_presence.json
-	$(BIN)/python bench/bench_predict.py --workers 2 --variants eagle eagle_presence --json bench/results/predict_synth42_presence.json
+	$(BIN)/python bench/bench_predict.py --workers 2 --variants eagle eagle_presence presence_backbone_taps --json bench/results/predict_synth42_presence.json
 
 # the Ego4D-shaped long-clip bench alone (bench/bench_long.py -> bench/results/long.json, ~1.3 h on 2 cores)
 .PHONY: bench-long

@@ -35,6 +35,11 @@ VARIANTS: dict[str, list[str]] = {
     "eagle_forward_scan": ["schedule.scan=forward"],
     # the crop's features matched over each whole frame as the presence curve, the calibrated window rule
     "eagle_presence": ["fusion.presence=query_match", "postprocess.rule=presence"],
+    # the same with the presence curve on the memories' own features (s4+s8) and the calibration fitted to
+    # that curve on the dev sets: the presence rule before `fusion.presence_taps` (default s8+s16)
+    "presence_backbone_taps": ["fusion.presence=query_match", "postprocess.rule=presence",
+                               "fusion.presence_taps=backbone", "postprocess.presence_slope=6.3945",
+                               "postprocess.presence_offset=0.6232"],
     # the same with the early stop of the backward scan (schedule.early_stop)
     "eagle_presence_early": ["fusion.presence=query_match", "postprocess.rule=presence",
                              "schedule.early_stop=true"],
@@ -64,6 +69,9 @@ VARIANTS: dict[str, list[str]] = {
     # the weight-free model on the weight-free backbone
     "eagle_fhog": ["backbone.name=fhog", "glm.response_floor=0.4", "fusion.checkpoint=none"],
     "template_features": ["method=template", "template.features=backbone"],  # same features as EAGLE
+    # the template on the features EAGLE's presence curve matches (fusion.presence_taps)
+    "template_presence_taps": ["method=template", "template.features=backbone",
+                               "backbone.mobilenet_taps=s8+s16"],
     "template": ["method=template"],  # pixel NCC
 }
 # the paper's ablations again on top of the shipped trained model (paired against `eagle_trained`); not in
@@ -86,8 +94,8 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     # the presence rule with the P(present) calibration fitted without the frames the frame truth marks
     # in_view (`scripts/fit_presence.py --leave-out-in-view` on the dev sets): measured, not shipped
     "presence_in_view_calibration": ("eagle_presence", "presence", [
-        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=8.1323",
-        "postprocess.presence_offset=1.3538"]),
+        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=10.4251",
+        "postprocess.presence_offset=2.6542"]),
     # the presence rule ranking queries by the window's mean P alone (`postprocess.presence_score`)
     "presence_mean_p_score": ("eagle_presence", "presence", [
         "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_score=mean_p"]),
@@ -96,7 +104,7 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
 POST_PAIRED = ("presence_in_view_calibration", "presence_mean_p_score")
 # variants paired against another than EAGLE's default (what the one switch changes)
 PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence",
-               "eagle_presence_float32": "eagle_presence"}
+               "eagle_presence_float32": "eagle_presence", "presence_backbone_taps": "eagle_presence"}
 QUICK_VARIANTS = ["eagle", "no_amm_memory", "no_glm_memory", "template_features", "template"]
 METRICS = {"tAP_25": "", "stAP_25": "", "recovery": "%", "success": "%"}
 
@@ -363,13 +371,22 @@ def rescored_paired_rows(gt: dict, base: Path, other: Path, name: str, base_name
 VERSUS_TEMPLATE = ("eagle", "eagle_presence", "eagle_trained")
 
 
+# and the presence rule against the template on its presence curve's features
+VERSUS_PRESENCE_TEMPLATE = ("eagle_presence",)
+
+
 def versus_template_rows(ann: Path, pred_dir: Path, names: list[str]) -> list[dict]:
-    """paired_rows of each run VERSUS_TEMPLATE variant against `template_features`, when both ran."""
-    base = pred_dir / "template_features.json"
-    if "template_features" not in names or not base.is_file():
-        return []
-    return [row for name in names if name in VERSUS_TEMPLATE and (pred_dir / f"{name}.json").is_file()
-            for row in paired_rows(ann, base, pred_dir / f"{name}.json", name, "template_features")]
+    """paired_rows of each run VERSUS_TEMPLATE variant against `template_features`, and of each run
+    VERSUS_PRESENCE_TEMPLATE variant against `template_presence_taps`, when both ran."""
+    rows = []
+    pairs = (("template_features", VERSUS_TEMPLATE), ("template_presence_taps", VERSUS_PRESENCE_TEMPLATE))
+    for base_name, of in pairs:
+        base = pred_dir / f"{base_name}.json"
+        if base_name not in names or not base.is_file():
+            continue
+        rows += [row for name in names if name in of and (pred_dir / f"{name}.json").is_file()
+                 for row in paired_rows(ann, base, pred_dir / f"{name}.json", name, base_name)]
+    return rows
 
 
 def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:

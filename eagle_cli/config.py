@@ -262,6 +262,13 @@ class FusionConfig(_Section):
         "visual crop's backbone features matched over the whole frame (cosine, multi-scale, the settings "
         "of `template`), the curve `postprocess.rule=presence` reads; 'none' = not computed"
     )
+    presence_taps: Literal["backbone", "s8", "s16", "s8+s16", "s4+s8", "s4+s8+s16"] = Field(
+        "s8+s16", description="presence=query_match with the mobilenetv2 backbone: the MobileNetV2 taps "
+        "the presence curve matches (from the same trunk pass as the memories' features; s8+s16 chosen on "
+        "the dev sets: tracking dev presence AUC 0.979 -> 0.989, synth dev tAP25 0.754 -> 0.821 against "
+        "the memories' s4+s8); 'backbone' = the memories' own features (`backbone.mobilenet_taps`); other "
+        "backbones always use their own"
+    )
     presence_self_templates: int = Field(
         3, ge=0, le=16, description="presence=query_match: after the scan, cut this many more templates "
         "from the query's own best-matching frames (more than presence_self_gap frames apart) and average "
@@ -350,10 +357,10 @@ class PostprocessConfig(_Section):
         ">= presence_threshold, bridging at most absent_gap absent-looking frames (vq2d/postprocess.py)",
     )
     presence_slope: float = Field(
-        6.3945, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
+        7.316, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
         "query's own two-class scale (`make calibrate-presence` fits slope and offset on the dev sets)"
     )
-    presence_offset: float = Field(0.6232, description="the offset of that calibration")
+    presence_offset: float = Field(1.369, description="the offset of that calibration")
     presence_threshold: float = Field(
         0.5, gt=0.0, lt=1.0, description="frames at or above this P(present) look present"
     )

@@ -176,7 +176,7 @@ def test_eagle_presence_curve_is_the_baselines_score(setup):
     assert base.presence is None and "presence" not in base.timings
     for cells in (8, 3):  # 3: the crop box spans more cells, so frames and templates are resampled (r < 1)
         qm_cfg = cfg.with_overrides(["fusion.presence=query_match", f"template.feature_cells={cells}",
-                                     "fusion.presence_self_templates=0"])
+                                     "fusion.presence_self_templates=0", "fusion.presence_taps=backbone"])
         qm = EagleLocalizer(qm_cfg, backbone).localize(query)
         tcfg = qm_cfg.with_overrides(["method=template", "template.features=backbone"])
         ref = FeatureTemplateLocalizer(tcfg, backbone).localize(query)
@@ -215,7 +215,8 @@ def test_eagle_presence_with_self_templates_against_a_recomputation(setup):
     from eagle_cli.model.localizer import EagleLocalizer
 
     query, cfg, backbone = setup
-    qm_cfg = cfg.with_overrides(["fusion.presence=query_match", "fusion.presence_self_gap=2"])
+    qm_cfg = cfg.with_overrides(["fusion.presence=query_match", "fusion.presence_self_gap=2",
+                                 "fusion.presence_taps=backbone"])
     assert qm_cfg.fusion.presence_self_templates == 3
     res = EagleLocalizer(qm_cfg, backbone).localize(query)
     n = query.query_frame

@@ -1,6 +1,7 @@
 """Per-clip backbone features on disk, shared by every worker process of one `eagle predict` run.
 
-Layout: `ROOT/<clip_uid>/<key>/b<k>.npy`, one file per aligned block k (frames [k*block, (k+1)*block),
+Layout: `ROOT/<clip_uid>/<key>/b<k>.npy`, one file per aligned block k (`b<k>.<output>.npy` for a backbone
+output other than "main") (frames [k*block, (k+1)*block),
 `model/features.py`), (n, C, h, w) exactly as the features are kept (`backbone.feature_dtype`: float16 by
 default, or float32 as the backbone returned them), so a block read back is bit-identical to a recomputed
 one. `key` hashes what the features depend on: the clip cache's fingerprint, the backbone section of the
@@ -49,16 +50,18 @@ class DiskFeatureStore:
             getattr(source, "fingerprint", None), str
         )
 
-    def block_path(self, source: Any, block: int, k: int) -> Path:
+    def block_path(self, source: Any, block: int, k: int, output: str = "main") -> Path:
         key = store_key(source.fingerprint, self.backbone, block)
-        return self.root / source.clip_uid / key / f"b{int(k):06d}.npy"
+        name = f"b{int(k):06d}.npy" if output == "main" else f"b{int(k):06d}.{output}.npy"
+        return self.root / source.clip_uid / key / name
 
     def load(
-        self, source: Any, block: int, k: int, dtype: torch.dtype = torch.float32
+        self, source: Any, block: int, k: int, dtype: torch.dtype = torch.float32, output: str = "main"
     ) -> torch.Tensor | None:
-        """Block k's (n, C, h, w) features of `dtype` (float32 or float16), or None when no finished file of
-        that dtype exists (or it is damaged: then the caller recomputes and rewrites it)."""
-        path = self.block_path(source, block, k)
+        """Block k's (n, C, h, w) features of backbone output `output`, of `dtype` (float32 or float16), or
+        None when no finished file of that dtype exists (or it is damaged: then the caller recomputes and
+        rewrites it)."""
+        path = self.block_path(source, block, k, output)
         try:
             arr = np.load(path, allow_pickle=False)
         except (OSError, ValueError, EOFError):
@@ -68,9 +71,10 @@ class DiskFeatureStore:
         self.reads += 1
         return torch.from_numpy(arr)
 
-    def save(self, source: Any, block: int, k: int, feats: torch.Tensor) -> None:
-        """Write block k atomically (temp file, then rename); a full disk leaves no partial block."""
-        path = self.block_path(source, block, k)
+    def save(self, source: Any, block: int, k: int, feats: torch.Tensor, output: str = "main") -> None:
+        """Write block k of `output` atomically (temp file, then rename); a full disk leaves no partial
+        block."""
+        path = self.block_path(source, block, k, output)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:

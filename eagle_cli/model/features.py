@@ -11,6 +11,9 @@ from memory is read from disk before it is computed, and a computed block is wri
 worker processes of one run share a clip's features and memory stays at `max_bytes` however long the clip.
 The in-memory blocks belong to one localizer (one backbone and config) and one frame source at a
 time: a new source (the next clip) empties it, so features never outlive the frames they came from.
+A backbone with more than one output (`output_names`, e.g. MobileNetV2 with the presence curve's own taps)
+is run once per block for all of them; each output is kept and stored as a block of its own and served by
+name (`get(..., output=...)`).
 Memory per frame: channels x (S / stride)^2 x 2 bytes with `backbone.feature_dtype` float16, the default,
 whose blocks are rounded once, when computed (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 2 = 1.4 MB); twice
 that in float32.
@@ -65,45 +68,64 @@ class ClipFeatures:
         self._source = source  # held, so its identity cannot be reused by another object
         self._blocks.clear()
 
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """The backbone's outputs ("main" first; more only for a backbone that declares them)."""
+        return tuple(getattr(self.backbone, "output_names", ("main",)))
+
+    def _compute(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+        if len(self.output_names) == 1:
+            return {"main": self.backbone(frames)}
+        return self.backbone.outputs(frames)  # type: ignore[attr-defined]
+
     @torch.no_grad()
-    def _block(self, source: FrameSource, k: int) -> torch.Tensor:
-        """(n, C, h, w) features of block k (n = block, fewer at the clip's end)."""
-        hit = self._blocks.get(k)
+    def _block(self, source: FrameSource, k: int, output: str = "main") -> torch.Tensor:
+        """(n, C, h, w) features of block k (n = block, fewer at the clip's end) of backbone output
+        `output`. A miss computes every output of the block (one backbone pass) and keeps them all."""
+        hit = self._blocks.get((k, output))
         if hit is not None:
             return hit
         store = self.store if self.store is not None and DiskFeatureStore.supports(source) else None
         lo, hi = k * self.block, min((k + 1) * self.block, int(source.num_frames))
-        feats = None if store is None else store.load(source, self.block, k, self.dtype)
-        if feats is None or feats.shape[0] != hi - lo:
-            frames = frames_to_tensor(source.frames(list(range(lo, hi))))
-            feats = self.backbone(frames).float().cpu().to(self.dtype)
-            self.computed_frames += hi - lo
+        feats = None if store is None else store.load(source, self.block, k, self.dtype, output)
+        if feats is not None and feats.shape[0] == hi - lo:
+            self._blocks.put((k, output), feats)
+            return feats
+        frames = frames_to_tensor(source.frames(list(range(lo, hi))))
+        outs = {name: f.float().cpu().to(self.dtype) for name, f in self._compute(frames).items()}
+        self.computed_frames += hi - lo
+        for name, f in outs.items():
             if store is not None:
-                store.save(source, self.block, k, feats)
-        self._blocks.put(k, feats)
-        return feats
+                store.save(source, self.block, k, f, name)
+            self._blocks.put((k, name), f)
+        return outs[output]
 
     def blocks_of(self, frames: Sequence[int]) -> list[int]:
         """The aligned blocks that hold `frames`, in order of first appearance."""
         return list(dict.fromkeys(int(f) // self.block for f in frames))
 
     def ensure(self, source: FrameSource, blocks: Sequence[int]) -> int:
-        """Compute and store (disk store only) every block of `blocks` not stored yet; returns the frames
-        computed. The precompute step of a run with several workers (eagle_cli/vq2d/workers.py)."""
+        """Compute and store (disk store only) every block of `blocks` not stored yet, every output; returns
+        the frames computed. The precompute step of a run with several workers (eagle_cli/vq2d/workers.py)."""
         if self.store is None or not DiskFeatureStore.supports(source):
             return 0
         if source is not self._source:
             self._reset(source)
         before = self.computed_frames
         for k in blocks:
-            if not self.store.block_path(source, self.block, k).is_file():
-                self._block(source, int(k))
+            missing = [name for name in self.output_names
+                       if not self.store.block_path(source, self.block, k, name).is_file()]
+            if missing:
+                self._block(source, int(k), missing[0])
         return self.computed_frames - before
 
-    def get(self, source: FrameSource, idx: Sequence[int]) -> torch.Tensor:
-        """(len(idx), C, h, w) raw features of frames `idx` of `source`, in the order given."""
+    def get(self, source: FrameSource, idx: Sequence[int], output: str = "main") -> torch.Tensor:
+        """(len(idx), C, h, w) raw features of frames `idx` of `source`, in the order given, of backbone
+        output `output`."""
         if source is not self._source:
             self._reset(source)
+        if output not in self.output_names:
+            raise KeyError(f"backbone output {output!r} not among {self.output_names}")
         n = int(source.num_frames)
         for i in idx:
             if not 0 <= int(i) < n:
@@ -111,5 +133,5 @@ class ClipFeatures:
         rows = []
         for i in idx:
             k, j = divmod(int(i), self.block)
-            rows.append(self._block(source, k)[j])
+            rows.append(self._block(source, k, output)[j])
         return torch.stack(rows).float()

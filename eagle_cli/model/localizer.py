@@ -42,6 +42,7 @@ import numpy as np
 import torch
 
 from eagle_cli.config import EagleConfig
+from eagle_cli.errors import InputError
 from eagle_cli.model.checkpoint import load_weights, resolve_checkpoint
 from eagle_cli.model.features import ClipFeatures, aligned_batches, frames_to_tensor
 from eagle_cli.model.fusion import (
@@ -131,11 +132,22 @@ class EagleLocalizer:
         initial_mask_fn: MaskFn | None = None,
     ) -> None:
         self.cfg = cfg
+        from eagle_cli.model.backbones import presence_extra_taps
+
+        extra = presence_extra_taps(cfg)
         if backbone is None:
             from eagle_cli.model.backbones import build_backbone
 
-            backbone = build_backbone(cfg.backbone)
+            backbone = build_backbone(cfg.backbone, extra)
+        if extra is not None and "extra" not in getattr(backbone, "output_names", ("main",)):
+            raise InputError(
+                f"fusion.presence_taps={extra!r}: the backbone given has no second output; build it with "
+                "build_backbone(cfg.backbone, presence_extra_taps(cfg))"
+            )
         self.backbone = backbone
+        # the backbone output the presence curve matches, and its pixels per cell
+        self.presence_output = "main" if extra is None else "extra"
+        self.presence_stride = int(backbone.stride if extra is None else backbone.extra_stride)  # type: ignore[attr-defined]
         self.clip_features = ClipFeatures(
             backbone, cfg.schedule.batch_frames, cfg.runner.feature_cache_mb * 2**20,
             cfg.backbone.feature_dtype,
@@ -266,6 +278,16 @@ class EagleLocalizer:
         self.state.query_patch = crop_patch(query.crop_frame, query.crop_box)
         return self.state
 
+    @torch.no_grad()
+    def presence_matcher(self, query: QueryInput) -> QueryMatcher:
+        """The visual crop's template on the presence curve's features (`presence_output`): the crop frame
+        through the backbone alone (a batch of one), as `QueryMatcher.from_query` does for the main output."""
+        if self.presence_output == "main":
+            return QueryMatcher.from_query(self.backbone, query, self.cfg.template)
+        f0 = self.backbone.outputs(frames_to_tensor(query.crop_frame[None]))[self.presence_output]  # type: ignore[attr-defined]
+        return QueryMatcher.from_features(f0.float().cpu()[0], query.frames.letterbox, query.crop_box,
+                                          self.presence_stride, self.cfg.template)
+
     def self_template_presence(
         self, query: QueryInput, order: list[int], presence: np.ndarray, boxes: np.ndarray
     ) -> np.ndarray:
@@ -277,17 +299,17 @@ class EagleLocalizer:
         picks = pick_confident_frames(presence, boxes, fc.presence_self_templates, fc.presence_self_gap)
         if not picks:
             return presence
-        stride = self.backbone.stride
+        out, stride = self.presence_output, self.presence_stride
         lb = query.frames.letterbox
         extra_matchers = [
-            QueryMatcher.from_features(self.clip_features.get(query.frames, [order[i]])[0].float().cpu(), lb,
-                                       boxes[i], stride, self.cfg.template)
+            QueryMatcher.from_features(self.clip_features.get(query.frames, [order[i]], out)[0].float().cpu(),
+                                       lb, boxes[i], stride, self.cfg.template)
             for i in picks
         ]
         curves = np.zeros((len(extra_matchers), len(order)))
         start = 0
         for idx in aligned_batches(order, self.clip_features.block):
-            raw = self.clip_features.get(query.frames, idx)
+            raw = self.clip_features.get(query.frames, idx, out)
             for m, matcher in enumerate(extra_matchers):
                 curves[m, start : start + len(idx)] = matcher.match(raw)[0]
             start += len(idx)
@@ -510,7 +532,7 @@ class EagleLocalizer:
         matcher: QueryMatcher | None = None
         if cfg.fusion.presence == "query_match":
             tp = time.process_time()
-            matcher = QueryMatcher.from_query(self.backbone, query, cfg.template)
+            matcher = self.presence_matcher(query)
             timings["presence"] = time.process_time() - tp
         order = list(range(query.query_frame))
         if cfg.schedule.scan == "backward":
@@ -537,7 +559,9 @@ class EagleLocalizer:
             if matcher is not None and presence is not None:
                 # the feature template's score on the same raw features (model/query_match.py)
                 sl = slice(start, start + len(idx))
-                presence[sl], presence_boxes[sl] = matcher.match(raw)
+                raw_p = raw if self.presence_output == "main" else self.clip_features.get(
+                    query.frames, idx, self.presence_output)
+                presence[sl], presence_boxes[sl] = matcher.match(raw_p)
                 timings["presence"] += time.process_time() - t2
             for j, fno in enumerate(idx):
                 i = start + j

@@ -39,10 +39,10 @@ def make_localizer(cfg: EagleConfig) -> Localizer:
         from eagle_cli.baselines.template import TemplateLocalizer
 
         return TemplateLocalizer(cfg)
-    from eagle_cli.model.backbones import build_backbone
+    from eagle_cli.model.backbones import build_backbone, presence_extra_taps
     from eagle_cli.model.localizer import EagleLocalizer
 
-    return EagleLocalizer(cfg, build_backbone(cfg.backbone))
+    return EagleLocalizer(cfg, build_backbone(cfg.backbone, presence_extra_taps(cfg)))
 
 
 def feature_store_root(out: Path) -> Path:
@@ -54,7 +54,13 @@ def feature_store_for(cfg: EagleConfig, out: Path) -> DiskFeatureStore | None:
     """The run's disk feature store (None with `runner.feature_store` "memory")."""
     if cfg.runner.feature_store != "disk":
         return None
-    return DiskFeatureStore(feature_store_root(out), cfg.backbone.model_dump(mode="json"))
+    from eagle_cli.model.backbones import presence_extra_taps
+
+    key = cfg.backbone.model_dump(mode="json")
+    extra = presence_extra_taps(cfg)
+    if extra is not None:  # the key names all a block depends on: here also the second output's taps
+        key["extra_taps"] = extra
+    return DiskFeatureStore(feature_store_root(out), key)
 
 
 class QueryWorker:

@@ -20,6 +20,11 @@ features[:7] (stride 8, 32 ch), `s16` = features[:14] (stride 16, 96 ch); a comb
 resamples the deeper maps bilinearly to the finest tap's grid and concatenates them (s8+s16: 128 ch).
 Only the layers up to the deepest tap are run, with each BN folded into its conv (inference only:
 the backbone stays frozen).
+
+A second tap set (`extra_taps`, e.g. the presence curve's `fusion.presence_taps`) is served from the same
+trunk pass (`outputs`): the layers both sets need run once, so `s4+s8` for the memories and `s8+s16` for the
+presence curve cost the trunk up to `features[:14]`, not two trunks. The main output is bit-identical to a
+backbone built without the extra set.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ SETTINGS = (
 )
 TAPS = {"s4": 4, "s8": 7, "s16": 14}  # tap name -> number of `features` layers it needs
 TAP_CHANNELS = {"s4": 24, "s8": 32, "s16": 96}
+TAP_STRIDES = {"s4": 4, "s8": 8, "s16": 16}
 
 
 def _conv_bn(cin: int, cout: int, k: int, stride: int = 1, groups: int = 1) -> list[nn.Module]:
@@ -141,21 +147,33 @@ def load_mobilenetv2(weights: str | Path | None) -> MobileNetV2:
     return model.eval()
 
 
-class MobileNetV2Backbone:
-    """api.Backbone: (B, 3, S, S) RGB in [0, 1] -> (B, C, S/8, S/8) (`s8`, `s8+s16`) or (B, 96, S/16, S/16)
-    (`s16`). Frozen, BN folded, ImageNet-normalised."""
+def parse_taps(spec: str, option: str) -> list[str]:
+    """'s4+s8' -> ['s4', 's8'] (shallow first, duplicates dropped); an unknown tap is an InputError naming
+    `option`."""
+    taps = [t for t in spec.split("+") if t]
+    if not taps or any(t not in TAPS for t in taps):
+        raise InputError(f"{option}={spec!r}: expected s4, s8, s16 or a '+' combination")
+    return sorted(set(taps), key=TAPS.get)
 
-    def __init__(self, cfg: BackboneConfig, model: MobileNetV2 | None = None) -> None:
-        taps = [t for t in cfg.mobilenet_taps.split("+") if t]
-        if not taps or any(t not in TAPS for t in taps):
-            raise InputError(
-                f"backbone.mobilenet_taps={cfg.mobilenet_taps!r}: expected s4, s8, s16 or a '+' combination"
-            )
-        self.taps = sorted(set(taps), key=TAPS.get)
+
+
+class MobileNetV2Backbone:
+    """api.Backbone: (B, 3, S, S) RGB in [0, 1] -> (B, C, S / stride, S / stride), stride that of the finest
+    tap of `backbone.mobilenet_taps`. Frozen, BN folded, ImageNet-normalised. With `extra_taps`, `outputs`
+    also returns that tap set's map (name "extra", stride `extra_stride`) from the same trunk pass."""
+
+    output_names: tuple[str, ...]
+
+    def __init__(self, cfg: BackboneConfig, model: MobileNetV2 | None = None, extra_taps: str | None = None
+                 ) -> None:
+        self.taps = parse_taps(cfg.mobilenet_taps, "backbone.mobilenet_taps")
+        self.extra_taps = None if extra_taps is None else parse_taps(extra_taps, "fusion.presence_taps")
+        self.output_names = ("main",) if self.extra_taps is None else ("main", "extra")
         self.name = "mobilenetv2"
         self.device = torch.device(cfg.device)
         net = model if model is not None else load_mobilenetv2(cfg.weights)
-        depth = max(TAPS[t] for t in self.taps)
+        self._run_taps = sorted(set(self.taps) | set(self.extra_taps or []), key=TAPS.get)
+        depth = max(TAPS[t] for t in self._run_taps)
         trunk = nn.Sequential(*list(net.features.children())[:depth])
         # channels-last: the depthwise convs run about 2x faster on the CPU (measured in bench/)
         self.trunk = fold_batchnorm(trunk).eval().to(self.device, memory_format=torch.channels_last)
@@ -163,26 +181,37 @@ class MobileNetV2Backbone:
             p.requires_grad_(False)
         # on the CPU the same layers as oneDNN convs with the ReLU6 fused in: faster, same outputs
         self.fused: list[FusedBlock] | None = fuse_trunk(self.trunk) if self.device.type == "cpu" else None
-        self.stride = min({"s4": 4, "s8": 8, "s16": 16}[t] for t in self.taps)
+        self.stride = min(TAP_STRIDES[t] for t in self.taps)
         self.channels = sum(TAP_CHANNELS[t] for t in self.taps)
+        self.extra_stride = None if self.extra_taps is None else min(TAP_STRIDES[t] for t in self.extra_taps)
 
     @torch.no_grad()
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) -> the main map (B, C, S / stride, S / stride) float32."""
+        return self.outputs(images)["main"]
+
+    @torch.no_grad()
+    def outputs(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        """(B, 3, S, S) -> {"main": (B, C, ...)} and, with extra taps, "extra": that set's map, float32."""
         x = imagenet_normalise(images, self.device, 16)
         if self.device.type == "cpu" and x.shape[0] > 1:
             # one frame at a time: faster on a CPU than batches (activations stay in cache), and a
             # frame's features then never depend on the frames batched with it
-            return torch.cat([self._forward(x[i : i + 1]) for i in range(x.shape[0])])
+            per = [self._forward(x[i : i + 1]) for i in range(x.shape[0])]
+            return {k: torch.cat([o[k] for o in per]) for k in per[0]}
         return self._forward(x)
 
-    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+    def _forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         x = x.contiguous(memory_format=torch.channels_last)
         outs: dict[str, torch.Tensor] = {}
         layers = self.fused if self.fused is not None else list(self.trunk.children())
         done = 0
-        for tap in self.taps:  # shallow tap first: the deeper one continues from it
+        for tap in self._run_taps:  # shallow tap first: the deeper one continues from it
             for layer in layers[done : TAPS[tap]]:
                 x = layer(x)
             done = TAPS[tap]
             outs[tap] = x
-        return concat_on_first_grid([outs[t] for t in self.taps]).contiguous()
+        res = {"main": concat_on_first_grid([outs[t] for t in self.taps]).contiguous()}
+        if self.extra_taps is not None:
+            res["extra"] = concat_on_first_grid([outs[t] for t in self.extra_taps]).contiguous()
+        return res
