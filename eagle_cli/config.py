@@ -272,7 +272,8 @@ class FusionConfig(_Section):
     presence_self_templates: int = Field(
         3, ge=0, le=16, description="presence=query_match: after the scan, cut this many more templates "
         "from the query's own best-matching frames (more than presence_self_gap frames apart) and average "
-        "their curves with the crop's (dev presence AUC 0.963 -> 0.978 on the tracking set at 3); 0 = the "
+        "their curves with the crop's (dev presence AUC 0.963 -> 0.978 on the tracking set at 3, measured on "
+        "the s4+s8 curve); 0 = the "
         "crop's template alone"
     )
     presence_self_gap: int = Field(
