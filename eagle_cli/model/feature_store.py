@@ -1,14 +1,14 @@
 """Per-clip backbone features on disk, shared by every worker process of one `eagle predict` run.
 
-Layout: `ROOT/<clip_uid>/<key>/b<k>.npy`, one file per aligned block k (`b<k>.<output>.npy` for a backbone
-output other than "main") (frames [k*block, (k+1)*block),
-`model/features.py`), (n, C, h, w) exactly as the features are kept (`backbone.feature_dtype`: float16 by
-default, or float32 as the backbone returned them), so a block read back is bit-identical to a recomputed
-one. `key` hashes what the features depend on: the clip cache's fingerprint, the backbone section of the
-config (its feature dtype included) and the block size. Each block is written to a temporary file and
-renamed, so a reader sees a whole block or none; two workers that compute the same block at once write
-identical bytes and the later rename wins. A clip's folder is removed once its last query is done
-(`remove_clip`); one left by a crash is reused by the rerun (same key) or ignored (another key).
+Layout: `ROOT/<clip_uid>/<key>/b<k>.npy`, one file per aligned block k (frames [k*block, (k+1)*block),
+`model/features.py`; `b<k>.<output>.npy` for a backbone output other than "main"), (n, C, h, w) exactly as
+the features are kept (`backbone.feature_dtype`: float16 by default, or float32 as the backbone returned
+them), so a block read back is bit-identical to a recomputed one. `key` hashes what the features depend on:
+the clip cache's fingerprint, the backbone section of the config (its feature dtype included, and the
+second output's taps when there is one: vq2d/workers.py) and the block size. Each block is written to a
+temporary file and renamed, so a reader sees a whole block or none; two workers that compute the same block
+at once write identical bytes and the later rename wins. A clip's folder is removed once its last query is
+done (`remove_clip`); one left by a crash is reused by the rerun (same key) or ignored (another key).
 Disk per frame: channels x (S / stride)^2 x 2 bytes in float16 (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 2
 = 1.4 MB; twice that in float32).
 """

@@ -12,8 +12,8 @@ worker processes of one run share a clip's features and memory stays at `max_byt
 The in-memory blocks belong to one localizer (one backbone and config) and one frame source at a
 time: a new source (the next clip) empties it, so features never outlive the frames they came from.
 A backbone with more than one output (`output_names`, e.g. MobileNetV2 with the presence curve's own taps)
-is run once per block for all of them; each output is kept and stored as a block of its own and served by
-name (`get(..., output=...)`).
+is run once per block for all of them; each output is kept and stored as a block of its own, within the
+same `max_bytes`, and served by name (`get(..., output=...)`).
 Memory per frame: channels x (S / stride)^2 x 2 bytes with `backbone.feature_dtype` float16, the default,
 whose blocks are rounded once, when computed (MobileNetV2 s4+s8 at 448: 56 x 112 x 112 x 2 = 1.4 MB); twice
 that in float32.

@@ -156,7 +156,6 @@ def parse_taps(spec: str, option: str) -> list[str]:
     return sorted(set(taps), key=TAPS.get)
 
 
-
 class MobileNetV2Backbone:
     """api.Backbone: (B, 3, S, S) RGB in [0, 1] -> (B, C, S / stride, S / stride), stride that of the finest
     tap of `backbone.mobilenet_taps`. Frozen, BN folded, ImageNet-normalised. With `extra_taps`, `outputs`
