@@ -44,7 +44,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
 # the real held-out sets, the tracking dev set and the synth bench with the presence rule: every variant the
-# accuracy report compares there (~1 h on 2 cores)
+# accuracy report compares there (~25 min on 2 cores)
 REAL_VARIANTS := eagle eagle_presence presence_backbone_taps template_features template_presence_taps
 
 .PHONY: bench-real
