@@ -14,6 +14,7 @@ from eagle_cli.config import EagleConfig
 from eagle_cli.vq2d.postprocess import early_stop_reached, select_presence_window
 from eagle_cli.vq2d.queries import iter_query_specs
 from eagle_cli.vq2d.records import record_path
+from tests.tiny_clip import make_tiny_dataset
 
 CFG = EagleConfig().with_overrides(["postprocess.rule=presence", "schedule.early_stop=true"])
 POST, SCH = CFG.postprocess, CFG.schedule
@@ -65,11 +66,7 @@ def test_the_window_the_stop_relies_on_is_the_one_the_rule_picks():
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     ds = tmp_path_factory.mktemp("early") / "ds"
-    synth = ["synth", "--out", str(ds), "--clips", "1", "--queries-per-clip", "2", "--frames", "80",
-             "--resolution", "320x180", "--workers", "1", "--difficulty", "easy", "--seed", "4"]
-    assert run_cli(synth) == 0
-    assert run_cli(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
-                    "--out", str(ds / "cache"), "--workers", "1", "--quiet", "--size", "224"]) == 0
+    make_tiny_dataset(ds, clips=1, queries=2, frames=80, seed=4)
     return ds
 
 

@@ -18,6 +18,7 @@ from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.vq2d.queries import QuerySpec, iter_query_specs
 from eagle_cli.vq2d.records import config_hash, record_path
 from eagle_cli.vq2d.workers import QueryWorker, feature_store_root, feature_tasks, longest_first
+from tests.tiny_clip import make_tiny_dataset
 
 
 class Clip:
@@ -133,11 +134,7 @@ def test_feature_tasks_cover_every_scanned_frame_newest_first():
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     ds = tmp_path_factory.mktemp("store") / "ds"
-    synth = ["synth", "--out", str(ds), "--clips", "1", "--queries-per-clip", "3", "--frames", "40",
-             "--resolution", "320x180", "--workers", "1", "--difficulty", "easy", "--seed", "8"]
-    assert run_cli(synth) == 0
-    assert run_cli(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
-                    "--out", str(ds / "cache"), "--workers", "1", "--quiet", "--size", "224"]) == 0
+    make_tiny_dataset(ds, clips=1, queries=3, frames=40, seed=8)
     return ds
 
 

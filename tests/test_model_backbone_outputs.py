@@ -14,6 +14,7 @@ from eagle_cli.errors import InputError
 from eagle_cli.model.backbones import build_backbone, presence_extra_taps
 from eagle_cli.model.feature_store import DiskFeatureStore
 from eagle_cli.model.features import ClipFeatures, frames_to_tensor
+from tests.tiny_clip import make_tiny_dataset
 
 
 class Clip:
@@ -117,16 +118,11 @@ def test_disk_store_keeps_each_output_apart_and_ensure_fills_a_missing_one(tmp_p
 def setup(tmp_path_factory):
     import json
 
-    from eagle_cli.cli.main import run_cli
     from eagle_cli.preprocess.cache import ClipCache
     from eagle_cli.vq2d.queries import build_query, iter_query_specs
 
     ds = tmp_path_factory.mktemp("outputs") / "ds"
-    synth = ["synth", "--out", str(ds), "--clips", "1", "--queries-per-clip", "1", "--frames", "30",
-             "--resolution", "320x180", "--workers", "1", "--difficulty", "easy", "--seed", "5"]
-    assert run_cli(synth) == 0
-    assert run_cli(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
-                    "--out", str(ds / "cache"), "--workers", "1", "--quiet", "--size", "224"]) == 0
+    make_tiny_dataset(ds, clips=1, queries=1, frames=30, seed=5)
     spec = next(iter_query_specs(json.loads((ds / "vq_val.json").read_text())))
     query = build_query(spec, ClipCache.open(ds / "cache", spec.clip_uid), "vq_val.json")
     return query, EagleConfig().with_overrides(["backbone.image_size=224"])

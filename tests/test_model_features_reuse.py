@@ -17,6 +17,7 @@ from eagle_cli.model.query_match import cosine_maps
 from eagle_cli.vq2d.queries import iter_query_specs
 from eagle_cli.vq2d.records import record_path
 from eagle_cli.vq2d.workers import group_by_clip
+from tests.tiny_clip import make_tiny_dataset
 
 
 class Frames:
@@ -101,11 +102,7 @@ def test_cosine_maps_against_brute_force():
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     ds = tmp_path_factory.mktemp("reuse") / "ds"
-    synth = ["synth", "--out", str(ds), "--clips", "2", "--queries-per-clip", "3", "--frames", "36",
-             "--resolution", "320x180", "--workers", "1", "--difficulty", "easy", "--seed", "5"]
-    assert run_cli(synth) == 0
-    assert run_cli(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
-                    "--out", str(ds / "cache"), "--workers", "1", "--quiet", "--size", "224"]) == 0
+    make_tiny_dataset(ds, clips=2, queries=3, frames=36, seed=5)
     return ds
 
 

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch
 
-from eagle_cli.cli.main import run_cli
 from eagle_cli.config import EagleConfig, TemplateConfig
 from eagle_cli.geometry.letterbox import make_letterbox
 from eagle_cli.model.features import ClipFeatures
@@ -26,6 +25,7 @@ from eagle_cli.model.query_match import (
 from eagle_cli.preprocess.cache import ClipCache
 from eagle_cli.vq2d.queries import QuerySpec, build_query, iter_query_specs
 from eagle_cli.vq2d.records import make_record
+from tests.tiny_clip import make_tiny_dataset
 
 
 def test_ncc_to_score_is_the_one_definition():
@@ -126,11 +126,7 @@ def test_feature_cells_resample_frames_and_templates():
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory) -> Path:
     ds = tmp_path_factory.mktemp("qmatch") / "ds"
-    synth = ["synth", "--out", str(ds), "--clips", "1", "--queries-per-clip", "2", "--frames", "36",
-             "--resolution", "320x180", "--workers", "1", "--difficulty", "easy", "--seed", "5"]
-    assert run_cli(synth) == 0
-    assert run_cli(["preprocess", "--annotations", str(ds / "vq_val.json"), "--clips", str(ds / "clips"),
-                    "--out", str(ds / "cache"), "--workers", "1", "--quiet", "--size", "224"]) == 0
+    make_tiny_dataset(ds, clips=1, queries=2, frames=36, seed=5)
     return ds
 
 
