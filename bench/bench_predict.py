@@ -35,11 +35,12 @@ VARIANTS: dict[str, list[str]] = {
     "eagle_forward_scan": ["schedule.scan=forward"],
     # the crop's features matched over each whole frame as the presence curve, the calibrated window rule
     "eagle_presence": ["fusion.presence=query_match", "postprocess.rule=presence"],
-    # the same with the presence curve on the memories' own features (s4+s8) and the calibration fitted to
-    # that curve on the dev sets: the presence rule before `fusion.presence_taps` (default s8+s16)
+    # the same with the presence curve on the memories' own features (s4+s8), the split leaving out only the
+    # frames near the crop and the calibration fitted to both on the dev sets: the presence rule before
+    # `fusion.presence_taps` (default s8+s16) and `postprocess.presence_crop_split` (default occurrence)
     "presence_backbone_taps": ["fusion.presence=query_match", "postprocess.rule=presence",
-                               "fusion.presence_taps=backbone", "postprocess.presence_slope=6.3945",
-                               "postprocess.presence_offset=0.6232"],
+                               "fusion.presence_taps=backbone", "postprocess.presence_crop_split=near",
+                               "postprocess.presence_slope=6.3945", "postprocess.presence_offset=0.6232"],
     # the same with the early stop of the backward scan (schedule.early_stop)
     "eagle_presence_early": ["fusion.presence=query_match", "postprocess.rule=presence",
                              "schedule.early_stop=true"],
@@ -94,14 +95,19 @@ POST_VARIANTS: dict[str, tuple[str, str, list[str]]] = {
     # the presence rule with the P(present) calibration fitted without the frames the frame truth marks
     # in_view (`scripts/fit_presence.py --leave-out-in-view` on the dev sets): measured, not shipped
     "presence_in_view_calibration": ("eagle_presence", "presence", [
-        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=10.4251",
-        "postprocess.presence_offset=2.6542"]),
+        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_slope=10.6803",
+        "postprocess.presence_offset=2.1964"]),
+    # the presence rule with the query's split leaving out only the frames near the crop, not its whole
+    # occurrence, and the calibration fitted to that on the dev sets (postprocess.presence_crop_split)
+    "presence_crop_near": ("eagle_presence", "presence", [
+        "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_crop_split=near",
+        "postprocess.presence_slope=7.316", "postprocess.presence_offset=1.369"]),
     # the presence rule ranking queries by the window's mean P alone (`postprocess.presence_score`)
     "presence_mean_p_score": ("eagle_presence", "presence", [
         "fusion.presence=query_match", "postprocess.rule=presence", "postprocess.presence_score=mean_p"]),
 }
 # post-processing variants paired against the run whose records they rescore
-POST_PAIRED = ("presence_in_view_calibration", "presence_mean_p_score")
+POST_PAIRED = ("presence_in_view_calibration", "presence_mean_p_score", "presence_crop_near")
 # variants paired against another than EAGLE's default (what the one switch changes)
 PAIRED_WITH = {"eagle_presence_early": "eagle_presence", "eagle_presence_glm_taps": "eagle_presence",
                "eagle_presence_float32": "eagle_presence", "presence_backbone_taps": "eagle_presence"}
@@ -291,16 +297,18 @@ def diagnostic_values(summary: dict) -> dict[str, tuple[float, str]]:
     return values
 
 
-def frame_truth_rows(ann: Path, out: Path, truth: Path, name: str, base: dict) -> list[dict]:
+def frame_truth_rows(ann: Path, out: Path, truth: Path, name: str, base: dict,
+                     tracks: dict | None = None) -> list[dict]:
     """Rows of the diagnostics against frame truth (eval/diagnostics.py) of the records of `out`: presence
     AUC, window precision / recall, the per-GT-frame boxes overall and by object size, the failure
-    causes; `truth` is the dataset's frame_truth.json."""
+    causes; `truth` is the dataset's frame_truth.json; `tracks` (QuerySpec.key -> response track) in
+    place of the records' windows (a post-processing variant)."""
     from data_schemas.frame_truth import read_frame_truth
     from eagle_cli.vq2d.diagnose import diagnose_run
     from eval.diagnostics import summarize_diagnoses
 
     queries = read_frame_truth(truth)["queries"]
-    diags = diagnose_run(json.loads(ann.read_text()), out, queries, str(truth))
+    diags = diagnose_run(json.loads(ann.read_text()), out, queries, str(truth), tracks)
     values = diagnostic_values(summarize_diagnoses(list(diags.values())))
     return [{**base, "metric": f"{name}.{k}", "value": float(v), "unit": u} for k, (v, u) in values.items()]
 
@@ -389,9 +397,11 @@ def versus_template_rows(ann: Path, pred_dir: Path, names: list[str]) -> list[di
     return rows
 
 
-def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]) -> dict:
-    """Challenge predictions from the per-query records of `out`, ranking `score_key` with the default
-    post-processing changed by `overrides` (the response_track step of eagle_cli/vq2d/postprocess.py)."""
+def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides: list[str]
+                    ) -> tuple[dict, dict]:
+    """(challenge predictions, QuerySpec.key -> response track) from the per-query records of `out`,
+    ranking `score_key` with the default post-processing changed by `overrides` (the response_track step
+    of eagle_cli/vq2d/postprocess.py)."""
     import numpy as np
 
     from eagle_cli.config import EagleConfig
@@ -415,7 +425,7 @@ def rescore_records(ann: Path, cache: Path, out: Path, score_key: str, overrides
                 sizes[spec.clip_uid] = (c.letterbox.src_w, c.letterbox.src_h)
         w, h = sizes[spec.clip_uid]
         tracks[spec.key] = response_track(frames, scores, boxes, cfg.postprocess, spec, w, h)[0]
-    return build_predictions(annotations, tracks)
+    return build_predictions(annotations, tracks), tracks
 
 
 def backbone_rows(quick: bool) -> list[dict]:
@@ -528,12 +538,15 @@ def run(
                 continue
             if not out.is_file():
                 continue
-            pred = rescore_records(ds / "vq_val.json", ds / "cache", out, key, overrides)
+            pred, tracks = rescore_records(ds / "vq_val.json", ds / "cache", out, key, overrides)
             m = evaluate_vq2d(gt, pred).metrics
             base = {"bench": BENCH, "variant": name, "queries": len(list(iter_query_specs(gt))),
                     "from_records_of": base_name}
             for k, unit in METRICS.items():
                 rows.append({**base, "metric": f"{name}.{k}", "value": float(m[k]), "unit": unit})
+            truth = ds / "frame_truth.json"
+            if truth.is_file():
+                rows += frame_truth_rows(ds / "vq_val.json", out, truth, name, base, tracks)
             if name in POST_PAIRED:
                 rescored = tmp / "pred" / f"{name}.rescored.json"
                 rescored.write_text(json.dumps(pred))

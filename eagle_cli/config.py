@@ -358,10 +358,16 @@ class PostprocessConfig(_Section):
         ">= presence_threshold, bridging at most absent_gap absent-looking frames (vq2d/postprocess.py)",
     )
     presence_slope: float = Field(
-        7.316, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
+        7.6649, gt=0.0, description="P(present) = sigmoid(slope x u + offset), u = the frame's score on its "
         "query's own two-class scale (`make calibrate-presence` fits slope and offset on the dev sets)"
     )
-    presence_offset: float = Field(1.369, description="the offset of that calibration")
+    presence_offset: float = Field(1.061, description="the offset of that calibration")
+    presence_crop_split: Literal["near", "occurrence"] = Field(
+        "occurrence", description="rule=presence: the frames the query's two-class split leaves out near the "
+        "visual crop: 'near' = those within crop_exclusion frames of it; 'occurrence' = the whole run of "
+        "frames above a first split through it (the crop's occurrence matches trivially; a strong one makes "
+        "a weaker last occurrence read absent)"
+    )
     presence_threshold: float = Field(
         0.5, gt=0.0, lt=1.0, description="frames at or above this P(present) look present"
     )

@@ -12,6 +12,7 @@ import pytest
 from eagle_cli.config import EagleConfig, PostprocessConfig
 from eagle_cli.vq2d.calibration import fit_presence_calibration, log_loss
 from eagle_cli.vq2d.postprocess import (
+    crop_occurrence,
     curve_units,
     present_runs,
     select_presence_window,
@@ -69,6 +70,53 @@ def test_the_crop_occurrence_does_not_set_the_split() -> None:
     # kept, the crop's 1.0 pulls the high mean to 6.2 / 7 and the target's u down to about 0.08
     assert all_split["high_mean"] == pytest.approx(6.2 / 7)
     assert u_all[9] == pytest.approx((0.6 - (0.2 + 6.2 / 7) / 2) / (6.2 / 7 - 0.2))
+
+
+def test_crop_occurrence_is_the_run_above_the_split_through_the_crop() -> None:
+    s = np.array([0.1, 0.9, 0.8, 0.7, 0.1, 0.9, 0.1])
+    fr = np.arange(7)
+    assert crop_occurrence(s, fr, 0.5, crop_frame=2, reach=3).tolist() == [0, 1, 1, 1, 0, 0, 0]
+    # the crop before the first searched frame: the nearest one (0) is below the split
+    assert not crop_occurrence(s, fr, 0.5, crop_frame=-1, reach=3).any()
+    # the crop beyond the searched frames by more than `reach`: nothing is its occurrence
+    assert not crop_occurrence(s, fr, 0.5, crop_frame=12, reach=3).any()
+    assert crop_occurrence(s, fr, 0.5, crop_frame=5, reach=3).tolist() == [0, 0, 0, 0, 0, 1, 0]
+    # the crop 2 frames past the last searched frame, which is below the split
+    assert not crop_occurrence(s, fr, 0.5, crop_frame=8, reach=3).any()
+    # a hole in the processed frame numbers ends the run
+    assert crop_occurrence(s, np.array([0, 1, 2, 9, 10, 11, 12]), 0.5, 1, 3).tolist() == [0, 1, 1, 0, 0, 0, 0]
+
+
+# frames 2-11: the crop's own occurrence (1.0), longer than the crop_exclusion of 2 around its frame 6;
+# frames 16-18: the target's last occurrence (0.5), weaker; 0.2 elsewhere (absent)
+CROP_RUN = np.array([0.2] * 2 + [1.0] * 10 + [0.2] * 4 + [0.5] * 3 + [0.2] * 3)
+
+
+def test_the_whole_crop_occurrence_is_left_out_of_the_split() -> None:
+    # near: frames 4-8 are left out; of the other 17, splitting {0.2 x 9, 0.5 x 3} from {1.0 x 5} (between-
+    # class 12 x 5 x 0.725^2 = 31.5) beats {0.2 x 9} from {0.5 x 3, 1.0 x 5} (9 x 8 x 0.6125^2 = 27.0), so the
+    # target falls in the low class
+    u_near, near = curve_units(CROP_RUN, np.arange(22), cfg(crop_exclusion=2, presence_crop_split="near"), 6)
+    assert (near["low_mean"], near["high_mean"]) == (pytest.approx(3.3 / 12), pytest.approx(1.0))
+    # occurrence: frames 2-11 are left out, and the target is the high class alone
+    u_occ, occ = curve_units(CROP_RUN, np.arange(22), cfg(crop_exclusion=2), 6)
+    assert (occ["split"], occ["low_mean"], occ["high_mean"]) == (0.2, pytest.approx(0.2), pytest.approx(0.5))
+    assert u_occ[16] == pytest.approx(0.5) and u_occ[0] == pytest.approx(-0.5)
+    assert u_near[16] == pytest.approx((0.5 - (3.3 / 12 + 1.0) / 2) / (1.0 - 3.3 / 12))
+
+
+def test_a_weaker_last_occurrence_survives_a_strong_crop_occurrence() -> None:
+    fr = np.arange(22)
+    lo, hi, *_ = select_presence_window(fr, CROP_RUN, cfg(crop_exclusion=2), query_frame=22, crop_frame=6)
+    assert (lo, hi) == (16, 18)
+    # near: the target's P = sigmoid(8 x -0.19) = 0.18 reads absent, and the crop's occurrence is the window
+    lo, hi, *_ = select_presence_window(fr, CROP_RUN, cfg(crop_exclusion=2, presence_crop_split="near"),
+                                        query_frame=22, crop_frame=6)
+    assert (lo, hi) == (2, 11)
+    # without a crop frame nothing is left out, whatever the setting
+    a = curve_units(CROP_RUN, fr, cfg(crop_exclusion=2))
+    b = curve_units(CROP_RUN, fr, cfg(crop_exclusion=2, presence_crop_split="near"))
+    assert a[1] == b[1] and np.array_equal(a[0], b[0])
 
 
 def test_present_runs_merge_across_short_gaps_only() -> None:

@@ -73,10 +73,12 @@ def diagnose_record(record: Mapping[str, Any], qs: Mapping[str, Any], present: A
 
 
 def diagnose_run(annotations: Mapping[str, Any], out: str | Path, truth: Mapping[str, Mapping[str, Any]],
-                 source: str) -> dict[str, QueryDiagnosis]:
+                 source: str, tracks: Mapping[str, Mapping[str, Any]] | None = None
+                 ) -> dict[str, QueryDiagnosis]:
     """QuerySpec.key -> QueryDiagnosis for every valid query set with a GT track, from the records of the
-    prediction file `out` and `truth` (frame_truth.json's "queries", read from `source`). One InputError
-    lists every entry that is missing or too short."""
+    prediction file `out` and `truth` (frame_truth.json's "queries", read from `source`); `tracks`
+    (QuerySpec.key -> response track {bboxes, score}) replaces the records' own windows, for a run's
+    records post-processed again. One InputError lists every entry that is missing or too short."""
     qsets = {}
     for video in annotations["videos"]:
         for clip in video["clips"]:
@@ -89,6 +91,8 @@ def diagnose_run(annotations: Mapping[str, Any], out: str | Path, truth: Mapping
         if not qs.get("response_track"):
             continue
         record = json.loads(record_path(out, spec).read_text(encoding="utf-8"))
+        if tracks is not None:
+            record["response_track"] = tracks[spec.key]
         entry = truth.get(spec.key)
         bad = truth_problems(spec.key, entry, record, qs, source)
         problems += bad

@@ -163,6 +163,30 @@ def two_class_split(x: np.ndarray) -> tuple[float, float, float]:
     return float(v[last[b]]), float(m_lo[b]), float(m_hi[b])
 
 
+def crop_occurrence(smoothed: np.ndarray, frames: np.ndarray, split: float, crop_frame: int, reach: int
+                    ) -> np.ndarray:
+    """(n,) smoothed scores, (n,) ascending frame numbers, a first split value and the visual-crop frame ->
+    (n,) bool: the crop's occurrence, the maximal run of consecutive frames above `split` through the
+    searched frame nearest the crop; all False when that frame is more than `reach` frames from the crop
+    (the crop lies outside the searched frames) or not above the split."""
+    s = np.asarray(smoothed, dtype=np.float64)
+    fr = np.asarray(frames, dtype=np.int64)
+    run = np.zeros(s.shape, dtype=bool)
+    if s.size == 0:
+        return run
+    ci = int(np.argmin(np.abs(fr - int(crop_frame))))
+    above = s > split
+    if abs(int(fr[ci]) - int(crop_frame)) > reach or not above[ci]:
+        return run
+    lo = hi = ci
+    while lo > 0 and above[lo - 1] and fr[lo] - fr[lo - 1] == 1:
+        lo -= 1
+    while hi < s.size - 1 and above[hi + 1] and fr[hi + 1] - fr[hi] == 1:
+        hi += 1
+    run[lo : hi + 1] = True
+    return run
+
+
 def curve_units(
     smoothed: np.ndarray,
     frames: np.ndarray,
@@ -172,8 +196,10 @@ def curve_units(
     """(n,) smoothed per-frame scores of one query -> (n,) u, each frame on its query's own scale, and the
     split used: t, m_lo, m_hi = two_class_split of the frames more than `crop_exclusion` frames from the
     visual-crop frame (all frames when fewer than 2 are that far: the crop's own occurrence matches
-    trivially and would pull the split up); u = (s - (m_lo + m_hi) / 2) / (m_hi - m_lo): the class means
-    sit at -1/2 and +1/2; u = 0 when the curve has one value."""
+    trivially and would pull the split up); with `presence_crop_split = occurrence` the split is taken
+    again without the rest of the crop's occurrence (`crop_occurrence` of the first split), when at least
+    2 frames remain; u = (s - (m_lo + m_hi) / 2) / (m_hi - m_lo): the class means sit at -1/2 and +1/2;
+    u = 0 when the curve has one value."""
     s = np.asarray(smoothed, dtype=np.float64)
     fr = np.asarray(frames, dtype=np.int64)
     use = np.ones(s.shape, dtype=bool)
@@ -182,6 +208,12 @@ def curve_units(
         if far.sum() >= 2:
             use = far
     t, m_lo, m_hi = two_class_split(s[use])
+    if crop_frame is not None and cfg.crop_exclusion >= 0 and cfg.presence_crop_split == "occurrence":
+        # a strong crop occurrence lifts the high class above a weaker last one, which then reads absent
+        run = crop_occurrence(s, fr, t, crop_frame, cfg.crop_exclusion)
+        rest = use & ~run
+        if (run & use).any() and rest.sum() >= 2:
+            t, m_lo, m_hi = two_class_split(s[rest])
     spread = m_hi - m_lo
     u = (s - 0.5 * (m_lo + m_hi)) / spread if spread > 0 else np.zeros_like(s)
     return u, {"split": t, "low_mean": m_lo, "high_mean": m_hi}
