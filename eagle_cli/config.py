@@ -672,6 +672,15 @@ class EagleConfig(_Section):
     def _upgrade_legacy_keys(cls, data: Any) -> Any:
         return upgrade_legacy_config(data)
 
+    @model_validator(mode="after")
+    def _presence_rule_has_its_curve(self) -> EagleConfig:
+        # without the curve the rule would read EAGLE's own score, which its calibration was not fitted on
+        if self.method == "eagle" and self.postprocess.rule == "presence" and self.fusion.presence == "none":
+            raise SettingsConflictError(
+                "fusion.presence", "'query_match' with postprocess.rule=presence (the rule reads the "
+                "presence curve)", "'none'")
+        return self
+
     @classmethod
     def from_file(cls, path: str | Path) -> EagleConfig:
         path = Path(path)
@@ -735,6 +744,14 @@ class EagleConfig(_Section):
                 raise InputError(f"--set {item!r}: value is not a YAML scalar or list ({exc})") from None
         return EagleConfig.from_dict(data, source="--set")
 
+
+
+class SettingsConflictError(ValueError):
+    """Two settings that do not work together: the key to change, what it should be, what it is."""
+
+    def __init__(self, key: str, expected: str, found: str) -> None:
+        super().__init__(f"{key}: expected {expected}, found {found}")
+        self.key, self.expected, self.found = key, expected, found
 
 
 # keys of older config files -> where they live now (old files and `--set` lines still load)
@@ -863,6 +880,9 @@ def _problems(exc: ValidationError, source: str) -> list[Problem]:
             where = ".".join(str(p) for p in loc[:-1]) or "the top level"
             expected = f"a key of {where} ({', '.join(fields)})" if fields else "a known config key"
             out.append(Problem(source, key, expected, "an unknown key"))
+        elif isinstance((e.get("ctx") or {}).get("error"), SettingsConflictError):
+            c = e["ctx"]["error"]
+            out.append(Problem(source, c.key, c.expected, c.found))
         else:
             msg = e["msg"].removeprefix("Input should be ").removeprefix("Value error, ")
             if e["type"] == "model_type":

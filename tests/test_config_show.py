@@ -60,6 +60,24 @@ def test_bad_config_names_key_expected_found_not_the_whole_config(tmp_path, caps
     assert "config_hash: expected a key of the top level (method, preprocess," in str(ei.value.problems[0])
 
 
+def test_the_presence_rule_without_its_curve_is_refused(tmp_path, capsys):
+    # the rule alone would read EAGLE's own score with a calibration fitted on the presence curve
+    assert run_cli(["config", "show", "--set", "postprocess.rule=presence"]) == 2
+    err = capsys.readouterr().err
+    assert "fusion.presence: expected 'query_match' with postprocess.rule=presence" in err
+    assert "found 'none'" in err and len(err.splitlines()) == 2
+    path = tmp_path / "rule.yaml"
+    path.write_text("postprocess: {rule: presence}\n")
+    with pytest.raises(InputError) as ei:
+        EagleConfig.from_file(path)
+    assert [p.path for p in ei.value.problems] == ["fusion.presence"]
+    assert str(path) in str(ei.value.problems[0])
+    # with the curve, or for the template (whose score is its presence curve), it is a valid config
+    ok = EagleConfig().with_overrides(["postprocess.rule=presence", "fusion.presence=query_match"])
+    assert ok.postprocess.rule == "presence"
+    assert EagleConfig().with_overrides(["postprocess.rule=presence", "method=template"]).method == "template"
+
+
 def test_version(capsys):
     assert run_cli(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"eagle {__version__}"

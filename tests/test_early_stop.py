@@ -16,7 +16,8 @@ from eagle_cli.vq2d.queries import iter_query_specs
 from eagle_cli.vq2d.records import record_path
 from tests.tiny_clip import make_tiny_dataset
 
-CFG = EagleConfig().with_overrides(["postprocess.rule=presence", "schedule.early_stop=true"])
+CFG = EagleConfig().with_overrides(["fusion.presence=query_match", "postprocess.rule=presence",
+                                   "schedule.early_stop=true"])
 POST, SCH = CFG.postprocess, CFG.schedule
 
 

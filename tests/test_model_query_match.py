@@ -264,7 +264,7 @@ def test_the_presence_rule_reads_the_presence_curve_and_the_relative_rule_the_sc
     lb = make_letterbox(448, 448, 448)
     res = _result(np.array([0.9, 0.1, 0.1, 0.1]))  # frame 3 (listed first) looks present
     rel = make_record(spec, res, lb, EagleConfig(postprocess={"median_window": 1}), "h", {})
-    pres = make_record(spec, res, lb, EagleConfig(postprocess={"median_window": 1, "rule": "presence",
-                                                               "crop_exclusion": -1}), "h", {})
+    pres = make_record(spec, res, lb, EagleConfig(fusion={"presence": "query_match"}, postprocess={
+        "median_window": 1, "rule": "presence", "crop_exclusion": -1}), "h", {})
     assert [b["fno"] for b in rel["response_track"]["bboxes"]] == [1, 2]
     assert [b["fno"] for b in pres["response_track"]["bboxes"]] == [3]
