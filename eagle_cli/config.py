@@ -368,6 +368,11 @@ class PostprocessConfig(_Section):
         "frames above a first split through it (the crop's occurrence matches trivially; a strong one makes "
         "a weaker last occurrence read absent)"
     )
+    presence_crop_contrast: float = Field(
+        0.3, ge=0.0, le=1.0, description="presence_crop_split=occurrence: the split without the crop's "
+        "occurrence is used only when its spread (m_hi - m_lo) is at least this share of the first split's; "
+        "below it the rest holds no occurrence of its own (its split would cut background noise)"
+    )
     presence_threshold: float = Field(
         0.5, gt=0.0, lt=1.0, description="frames at or above this P(present) look present"
     )

@@ -119,6 +119,25 @@ def test_a_weaker_last_occurrence_survives_a_strong_crop_occurrence() -> None:
     assert a[1] == b[1] and np.array_equal(a[0], b[0])
 
 
+def test_a_crop_occurrence_that_is_the_only_one_keeps_the_first_split() -> None:
+    # the crop (frame 15) inside the only occurrence, 10-19 (0.9); elsewhere background noise 0.1 / 0.2
+    s = np.where(np.arange(40) % 2 == 0, 0.1, 0.2)
+    s[10:20] = 0.9
+    fr = np.arange(40)
+    # the first split is the occurrence against the background: spread 0.9 - 0.15 = 0.75; without the
+    # occurrence, the background splits into 0.1 against 0.2, spread 0.1: 0.13 of the first, under 0.3
+    u, split = curve_units(s, fr, cfg(crop_exclusion=2), 15)
+    assert (split["low_mean"], split["high_mean"]) == (pytest.approx(0.15), pytest.approx(0.9))
+    lo, hi, *_ = select_presence_window(fr, s, cfg(crop_exclusion=2), query_frame=40, crop_frame=15)
+    assert (lo, hi) == (10, 19)
+    # with no contrast asked of the rest, the noise's 0.2 frames read present (u = +1/2, P = 0.98), one
+    # frame apart, and the window runs through the whole background: frames 1-39
+    off = cfg(crop_exclusion=2, presence_crop_contrast=0.0)
+    assert curve_units(s, fr, off, 15)[1]["high_mean"] == pytest.approx(0.2)
+    lo, hi, *_ = select_presence_window(fr, s, off, query_frame=40, crop_frame=15)
+    assert (lo, hi) == (1, 39)
+
+
 def test_present_runs_merge_across_short_gaps_only() -> None:
     on = np.array([1, 1, 0, 0, 1, 0, 0, 0, 1, 1], bool)
     assert present_runs(on, np.arange(10), gap=2) == [(0, 4), (8, 9)]

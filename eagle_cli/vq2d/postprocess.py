@@ -198,8 +198,10 @@ def curve_units(
     visual-crop frame (all frames when fewer than 2 are that far: the crop's own occurrence matches
     trivially and would pull the split up); with `presence_crop_split = occurrence` the split is taken
     again without the rest of the crop's occurrence (`crop_occurrence` of the first split), when at least
-    2 frames remain; u = (s - (m_lo + m_hi) / 2) / (m_hi - m_lo): the class means sit at -1/2 and +1/2;
-    u = 0 when the curve has one value."""
+    2 frames remain, and used when its spread m_hi - m_lo is at least `presence_crop_contrast` times the
+    first split's (else the crop's occurrence is the only one and the rest is background);
+    u = (s - (m_lo + m_hi) / 2) / (m_hi - m_lo): the class means sit at -1/2 and +1/2; u = 0 when the curve
+    has one value."""
     s = np.asarray(smoothed, dtype=np.float64)
     fr = np.asarray(frames, dtype=np.int64)
     use = np.ones(s.shape, dtype=bool)
@@ -213,7 +215,10 @@ def curve_units(
         run = crop_occurrence(s, fr, t, crop_frame, cfg.crop_exclusion)
         rest = use & ~run
         if (run & use).any() and rest.sum() >= 2:
-            t, m_lo, m_hi = two_class_split(s[rest])
+            t2, lo2, hi2 = two_class_split(s[rest])
+            # a rest with no occurrence of its own splits its background noise: keep the first split
+            if hi2 - lo2 >= cfg.presence_crop_contrast * (m_hi - m_lo):
+                t, m_lo, m_hi = t2, lo2, hi2
     spread = m_hi - m_lo
     u = (s - 0.5 * (m_lo + m_hi)) / spread if spread > 0 else np.zeros_like(s)
     return u, {"split": t, "low_mean": m_lo, "high_mean": m_hi}
