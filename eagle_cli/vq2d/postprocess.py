@@ -175,15 +175,11 @@ def crop_occurrence(smoothed: np.ndarray, frames: np.ndarray, split: float, crop
     if s.size == 0:
         return run
     ci = int(np.argmin(np.abs(fr - int(crop_frame))))
-    above = s > split
-    if abs(int(fr[ci]) - int(crop_frame)) > reach or not above[ci]:
+    if abs(int(fr[ci]) - int(crop_frame)) > reach:
         return run
-    lo = hi = ci
-    while lo > 0 and above[lo - 1] and fr[lo] - fr[lo - 1] == 1:
-        lo -= 1
-    while hi < s.size - 1 and above[hi + 1] and fr[hi + 1] - fr[hi] == 1:
-        hi += 1
-    run[lo : hi + 1] = True
+    for lo, hi in present_runs(s > split, fr, 0):
+        if lo <= ci <= hi:
+            run[lo : hi + 1] = True
     return run
 
 
